@@ -1,0 +1,61 @@
+"""Plants: what is controlled, x' = a(x) + B(x) u.
+
+Named models are reached by name through `get(name, **params)`; `names()` lists
+them and `describe()` gives their dimensions.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from ._plant import AbstractPlant as AbstractPlant
+from .chain import Chain as Chain
+from .chain import planar_chain as planar_chain
+from .linear import KinematicPlant as KinematicPlant
+from .linear import LinearPlant as LinearPlant
+from .linear import double_integrator as double_integrator
+from .models import hoap2_arm as hoap2_arm
+from .models import nori_frezza_arm as nori_frezza_arm
+from .models import planar_family as planar_family
+from .models import telescopic_arm as telescopic_arm
+from .urdf import load_urdf as load_urdf
+
+_MODELS: dict[str, Callable[..., AbstractPlant]] = {
+    "nori_frezza_arm": nori_frezza_arm,
+    "planar_family": planar_family,
+    "hoap2_arm": hoap2_arm,
+    "telescopic_arm": telescopic_arm,
+    "double_integrator": double_integrator,
+}
+
+#: Parameters a model needs when the caller gives none (planar_family: n).
+DEFAULT_PARAMETERS: dict[str, dict] = {"planar_family": {"n": 3}}
+
+
+def names() -> list[str]:
+    """The names of the registered models."""
+    return sorted(_MODELS)
+
+
+def get(name: str, **params) -> AbstractPlant:
+    """The named model, built with `params` (e.g. get("planar_family", n=5)).
+
+    Raises ValueError for an unknown name, listing the known ones.
+    """
+    if name not in _MODELS:
+        raise ValueError(f"unknown model {name!r}; known models: {', '.join(names())}")
+    return _MODELS[name](**{**DEFAULT_PARAMETERS.get(name, {}), **params})
+
+
+def describe(name: str, **params) -> dict:
+    """Name, kind, state/control/output dimensions and the first docstring line of a model."""
+    plant = get(name, **params)
+    doc = (_MODELS[name].__doc__ or "").strip().splitlines()[0]
+    return {
+        "name": name,
+        "kind": type(plant).__name__,
+        "nx": plant.nx,
+        "nu": plant.nu,
+        "ny": plant.ny,
+        "summary": doc,
+    }

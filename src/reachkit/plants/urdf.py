@@ -132,6 +132,26 @@ def load_urdf(path, tip: str, *, lock_branches: bool = False, gravity=None, name
     )
 
 
+def example_robot_urdf(relative_path: str) -> Path:
+    """Path of a URDF shipped by the `example-robot-data` package (the `robots` extra).
+
+    `relative_path` is relative to its `robots` folder, e.g.
+    "ur_description/urdf/ur5_robot.urdf".
+    """
+    from importlib import metadata
+
+    try:
+        dist = metadata.distribution("example-robot-data")
+    except metadata.PackageNotFoundError as error:
+        raise ModuleNotFoundError(
+            "example-robot-data is not installed: pip install 'reachkit[robots]'"
+        ) from error
+    path = Path(dist.locate_file("cmeel.prefix/share/example-robot-data/robots")) / relative_path
+    if not path.is_file():
+        raise FileNotFoundError(f"example-robot-data has no {relative_path} (looked at {path})")
+    return path
+
+
 def to_pinocchio(chain: Chain):
     """The Pinocchio model of `chain` and the id of its tip frame.
 

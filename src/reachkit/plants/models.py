@@ -1,0 +1,151 @@
+"""Named models of the three seeds, each with its values and their source."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .chain import Chain, planar_chain
+from .linear import LinearPlant
+
+#: Material density of Todorov-Li-Pan 5.1: a 1 m, 0.1 m diameter cylinder weighs 1 kg.
+TLP_DENSITY = 1.0 / (np.pi * 0.05**2)  # 127.32 kg/m^3
+
+
+def nori_frezza_arm() -> Chain:
+    """The 2-link planar human arm of Nori-Frezza Table 1 (Mussa-Ivaldi & Bizzi 2000).
+
+    Upper arm: 1.93 kg, centre of mass 0.165 m from the shoulder, inertia
+    0.0141 kg m^2 about the centre of mass, length 0.33 m. Forearm: 1.52 kg,
+    0.19 m from the elbow, 0.0188 kg m^2, 0.34 m. Horizontal plane, no gravity
+    (Table 2: "N is identically null"), no friction. At q = 0 the arm lies along
+    +x; the hand is y = (x, y) [m].
+
+    Derived from Table 1 (the reference):
+        M11 = 0.30584 + 0.19061 cos q2,  M12 = 0.07367 + 0.09530 cos q2,
+        M22 = 0.07367 [kg m^2],
+        C = 0.09530 sin q2 [[-qd2, -(qd1 + qd2)], [qd1, 0]].
+    Table 2 of the seed prints every coefficient of M and C at exactly half these
+    values (.1529, .0953, .0368, .0477) and garbles C's first row; the physics of
+    Table 1 wins. Table 3 measures the angles from the y axis (h = [l1 sin q1 +
+    l2 sin(q1 + q2), l1 cos q1 + l2 cos(q1 + q2)]): the same arm with x and y
+    exchanged.
+    """
+    return planar_chain(
+        lengths=[0.33, 0.34],
+        masses=[1.93, 1.52],
+        coms=[0.165, 0.19],
+        inertias=[0.0141, 0.0188],
+        name="nori_frezza_arm",
+    )
+
+
+def planar_family(n: int) -> Chain:
+    """The planar n-link manipulator of Todorov-Li-Pan section 5.1, n = 2..10.
+
+    Equal links of length 1/n m (the end effector is 1 m from the base when the
+    arm is straight), equal masses 1/n kg (1 kg in all), uniform solid cylinders
+    of density 127.32 kg/m^3 (a 1 m long, 0.1 m diameter cylinder weighs 1 kg).
+    Then each link's radius is 0.05 m whatever n is, and about its centre
+    (halfway along the link) I_xx = m r^2 / 2 (long axis), I_yy = I_zz =
+    m (3 r^2 + L^2) / 12. Joints about z, motion in the horizontal plane (no
+    gravity acts in it), no friction. The seed used the Robotics Toolbox; its
+    figure's configuration is not given, so q = 0 is the straight arm along +x.
+    Any n >= 1 is accepted (the benchmarks go to 50).
+    """
+    if not isinstance(n, int | np.integer) or n < 1:
+        raise ValueError(f"planar_family needs a positive integer number of links, got {n!r}")
+    length, mass = 1.0 / n, 1.0 / n
+    radius = np.sqrt(mass / (TLP_DENSITY * np.pi * length))
+    axial = mass * radius**2 / 2
+    transverse = mass * (3 * radius**2 + length**2) / 12
+    inertia = np.diag([axial, transverse, transverse])
+    return planar_chain(
+        lengths=np.full(n, length),
+        masses=np.full(n, mass),
+        coms=np.full(n, length / 2),
+        inertias=np.tile(inertia, (n, 1, 1)),
+        name=f"planar_family({n})",
+    )
+
+
+HOAP2_LOWER_DEG = np.array([-90.0, -180.0, -90.0, -115.0])
+HOAP2_UPPER_DEG = np.array([150.0, 0.0, 90.0, 0.0])
+
+
+def hoap2_arm() -> Chain:
+    """The 4-DOF right arm of the Fujitsu HOAP-2 humanoid (Hersch-Billard section 4).
+
+    Joints in the seed's order: SFE (shoulder flexion-extension, about y), SAA
+    (abduction-adduction, about z), SHR (humeral rotation, about x), EB (elbow,
+    about y); the output is the 3-D hand position [m] in a base frame at the
+    shoulder. Kinematics from a public simulator model of HOAP-2 (see
+    shared/reference/hoap2_arm.md):
+        p = R_y(q1) R_z(q2) R_x(q3) T(0.101, 0, 0) R_y(q4) T(0.100, 0, 0) 0,
+    upper arm 0.101 m, forearm 0.100 m, along +x at q = 0.
+    Joint limits [deg]: SFE -90..150, SAA -180..0, SHR -90..90, EB -115..0. The
+    lower limits are the seed's Table 1; the seed gives no upper limits, which
+    are chosen to cover the simulator's ranges.
+    Masses (for dynamic use): upper arm 0.218 kg with its centre 0.068 m along
+    the link, forearm 0.168 kg at 0.046 m; the seed and the simulator give no
+    inertia tensors, so each link is taken as a uniform solid cylinder of its
+    length and 0.02 m radius (our choice). The two shoulder links between the
+    intersecting SFE, SAA and SHR axes are massless, so M(q) is singular in the
+    gimbal configuration SAA = -90 deg (SFE and SHR axes aligned): use the model
+    kinematically there (`KinematicPlant`), as Hersch-Billard do. Gravity
+    (0, 0, -9.81) m/s^2.
+    """
+    unit = np.eye(3)
+    radius = 0.02
+
+    def cylinder(mass: float, length: float) -> np.ndarray:
+        transverse = mass * (3 * radius**2 + length**2) / 12
+        return np.diag([mass * radius**2 / 2, transverse, transverse])
+
+    return Chain(
+        ("revolute",) * 4,
+        np.stack([unit[1], unit[2], unit[0], unit[1]]),
+        np.tile(np.eye(3), (4, 1, 1)),
+        [[0, 0, 0], [0, 0, 0], [0, 0, 0], [0.101, 0, 0]],
+        [0.0, 0.0, 0.218, 0.168],
+        [[0, 0, 0], [0, 0, 0], [0.068, 0, 0], [0.046, 0, 0]],
+        np.stack([np.zeros((3, 3)), np.zeros((3, 3)), cylinder(0.218, 0.101), cylinder(0.168, 0.100)]),
+        tip_translation=[0.100, 0.0, 0.0],
+        lower=np.deg2rad(HOAP2_LOWER_DEG),
+        upper=np.deg2rad(HOAP2_UPPER_DEG),
+        name="hoap2_arm",
+    )
+
+
+def telescopic_arm(
+    damping: float = 10.0, stiffness: float = 10.0, rest_length: float = 0.3, tau: float = 0.04
+) -> LinearPlant:
+    """The telescopic linear "arm" of Todorov-Li-Pan section 5.3, as a linear plant.
+
+    Two unit point masses on a line, the "elbow" E at q1 and the "hand" H at
+    q1 + q2, driven by three actuators that push and pull: 1 from the base to
+    E (length q1), 2 from E to H (q2), 3 from the base to H (q3 = q1 + q2).
+    Actuator i exerts f_i = a_i - b qd_i - k (q_i - rest) along itself, with
+    b = 10, k = 10, rest = 0.3 m; activations follow a_i' = (u_i - a_i) / tau,
+    tau = 40 ms. Newton on E and H gives
+        qdd1 = f1 - f2,   qdd2 = (f2 + f3) - qdd1 = 2 f2 + f3 - f1.
+    State x = [q1, q2, qd1, qd2, a1, a2, a3, 1, p*] (the constant 1 carries the
+    springs' rest length; the target p* is constant here, the seed's Brownian
+    target being a noise model of the controller's design). Control u = [u1,
+    u2, u3]; output y = q1 + q2, the hand position.
+    """
+    b, k = damping, stiffness
+    # Rows: force of each actuator as a linear function of the state.
+    forces = np.zeros((3, 9))
+    forces[0, [0, 2, 4, 7]] = [-k, -b, 1.0, k * rest_length]
+    forces[1, [1, 3, 5, 7]] = [-k, -b, 1.0, k * rest_length]
+    forces[2, [0, 1, 2, 3, 6, 7]] = [-k, -k, -b, -b, 1.0, k * rest_length]
+    A = np.zeros((9, 9))
+    A[0, 2] = A[1, 3] = 1.0
+    A[2] = forces[0] - forces[1]
+    A[3] = 2 * forces[1] + forces[2] - forces[0]
+    A[4:7, 4:7] = -np.eye(3) / tau
+    B = np.zeros((9, 3))
+    B[4:7] = np.eye(3) / tau
+    C = np.zeros((1, 9))
+    C[0, :2] = 1.0
+    return LinearPlant(A, B, C, n_position=2, name="telescopic_arm")
