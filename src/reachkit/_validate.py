@@ -19,7 +19,9 @@ def is_concrete(*values) -> bool:
 def check_shape(name: str, value, shape: tuple) -> None:
     """Raise ValueError unless `value` has `shape` (None in `shape` matches any size)."""
     actual = np.shape(value)
-    ok = len(actual) == len(shape) and all(e is None or e == a for e, a in zip(shape, actual))
+    ok = len(actual) == len(shape) and all(
+        e is None or e == a for e, a in zip(shape, actual, strict=True)
+    )
     if not ok:
         expected = "(" + ", ".join("*" if e is None else str(e) for e in shape) + ")"
         raise ValueError(f"{name} must have shape {expected}, got {actual}")

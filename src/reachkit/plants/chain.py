@@ -414,8 +414,7 @@ class Chain(AbstractPlant):
         """tau = M(q) qdd + C(q, qd) qd + g(q) + F qd (RNEA), shape (n,) [N m]."""
         qd, qdd = self._check_q("qd", qd), self._check_q("qdd", qdd)
         return (
-            self._rnea(self.link_parameters(), q, qd, qdd, self.gravity_vector)
-            + self.friction * qd
+            self._rnea(self.link_parameters(), q, qd, qdd, self.gravity_vector) + self.friction * qd
         )
 
     def bias(self, q: Array, qd: Array) -> Array:

@@ -108,7 +108,9 @@ def hoap2_arm() -> Chain:
         [[0, 0, 0], [0, 0, 0], [0, 0, 0], [0.101, 0, 0]],
         [0.0, 0.0, 0.218, 0.168],
         [[0, 0, 0], [0, 0, 0], [0.068, 0, 0], [0.046, 0, 0]],
-        np.stack([np.zeros((3, 3)), np.zeros((3, 3)), cylinder(0.218, 0.101), cylinder(0.168, 0.100)]),
+        np.stack(
+            [np.zeros((3, 3)), np.zeros((3, 3)), cylinder(0.218, 0.101), cylinder(0.168, 0.100)]
+        ),
         tip_translation=[0.100, 0.0, 0.0],
         lower=np.deg2rad(HOAP2_LOWER_DEG),
         upper=np.deg2rad(HOAP2_UPPER_DEG),

@@ -109,12 +109,16 @@ def load_urdf(path, tip: str, *, lock_branches: bool = False, gravity=None, name
     joints = _serial_path(model, model.getFrameId(tip))
     if not joints:
         raise ValueError(f"tip {tip!r} is attached to the root: the chain has no joint")
-    types, axes = zip(*(_joint_axis(model.joints[j]) for j in joints))
+    types, axes = zip(*(_joint_axis(model.joints[j]) for j in joints), strict=True)
     placements = [model.jointPlacements[j] for j in joints]
     inertias = [model.inertias[j] for j in joints]
     # Continuous joints have nq = 2 in Pinocchio and infinite limits in the URDF.
-    lower = [model.lowerPositionLimit[model.idx_qs[j]] if model.nqs[j] == 1 else -np.inf for j in joints]
-    upper = [model.upperPositionLimit[model.idx_qs[j]] if model.nqs[j] == 1 else np.inf for j in joints]
+    lower = [
+        model.lowerPositionLimit[model.idx_qs[j]] if model.nqs[j] == 1 else -np.inf for j in joints
+    ]
+    upper = [
+        model.upperPositionLimit[model.idx_qs[j]] if model.nqs[j] == 1 else np.inf for j in joints
+    ]
     return Chain(
         types,
         np.array(axes),

@@ -1,0 +1,9 @@
+"""Rollouts of a controller on a plant: integrators, noise, force pulses, target schedules."""
+
+from ..task import Task as Task
+from ..task import stack_tasks as stack_tasks
+from .simulate import INTEGRATORS as INTEGRATORS
+from .simulate import ForcePulse as ForcePulse
+from .simulate import Trajectory as Trajectory
+from .simulate import simulate as simulate
+from .simulate import simulate_batch as simulate_batch
