@@ -1,11 +1,13 @@
 """Kinematic quality of a posture or a joint trajectory: joint-limit margin, conditioning.
 
-Pure ``jax.numpy`` functions: they jit, and a batch is ``jax.vmap(fn)``. Shapes are
-checked at trace time, values (finite, lower <= upper) only when they are concrete.
+Pure ``jax.numpy`` functions: they jit, and a batch is ``jax.vmap(fn)``. Each public
+function checks its arguments (shapes at trace time, values such as lower <= upper
+only when they are concrete) and then calls a jitted private core.
 """
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import Array
@@ -43,7 +45,11 @@ def joint_limit_margin(q: ArrayLike, lower: ArrayLike, upper: ArrayLike) -> Arra
     if is_concrete(lower, upper) and np.any(np.isnan(lower) | np.isnan(upper)):
         raise ValueError(f"joint limits must not be NaN, got lower {lower} and upper {upper}")
     check_limits(lower, upper)
-    q, lower, upper = (jnp.asarray(a, dtype=float) for a in (q, lower, upper))
+    return _joint_limit_margin(*(jnp.asarray(a, dtype=float) for a in (q, lower, upper)))
+
+
+@jax.jit
+def _joint_limit_margin(q: Array, lower: Array, upper: Array) -> Array:
     distance = jnp.minimum(q - lower, upper - q)
     span = upper - lower
     finite = jnp.isfinite(span) & (span > 0)
@@ -73,6 +79,11 @@ def jacobian_condition(jacobian: ArrayLike) -> Array:
             f"the number of joints), got {shape}"
         )
     check_finite("jacobian", jacobian)
-    singular_values = jnp.linalg.svd(jnp.asarray(jacobian, dtype=float), compute_uv=False)
+    return _jacobian_condition(jnp.asarray(jacobian, dtype=float))
+
+
+@jax.jit
+def _jacobian_condition(jacobian: Array) -> Array:
+    singular_values = jnp.linalg.svd(jacobian, compute_uv=False)
     largest, smallest = singular_values[0], singular_values[-1]
     return jnp.where(smallest > 0, largest / jnp.where(smallest > 0, smallest, 1.0), jnp.inf)

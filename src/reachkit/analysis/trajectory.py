@@ -4,8 +4,9 @@ Time leads a trajectory: positions (task outputs y, e.g. hand positions in m, or
 joint angles in rad) are sampled at ``t_k = k dt`` with shape ``(steps+1, d)``;
 controls are held constant over each step (zero-order hold) with shape
 ``(steps, nu)``. Every function is pure ``jax.numpy``: it jits, and a batch of
-trajectories is ``jax.vmap(fn)``. Shapes are checked at trace time, values (dt > 0,
-finite inputs) only when they are concrete.
+trajectories is ``jax.vmap(fn)``. Each public function checks its arguments (shapes
+at trace time, values such as dt > 0 only when they are concrete) and then calls a
+jitted private core, so that eager calls compile once per shape.
 
 Norms go through `_norm`, whose gradient at zero is zero rather than NaN, so the
 metrics can be differentiated through paths with stationary segments (a hand at
@@ -74,7 +75,13 @@ def endpoint_error(positions: ArrayLike, target: ArrayLike) -> Array:
     """
     positions = _check_positions(positions, 1)
     check_shape("target", target, (positions.shape[1],))
-    return _norm(positions[-1] - jnp.asarray(target, dtype=float))
+    check_finite("target", target)
+    return _endpoint_error(positions, jnp.asarray(target, dtype=float))
+
+
+@jax.jit
+def _endpoint_error(positions: Array, target: Array) -> Array:
+    return _norm(positions[-1] - target)
 
 
 def control_energy(controls: ArrayLike, dt: ArrayLike) -> Array:
@@ -93,8 +100,12 @@ def control_energy(controls: ArrayLike, dt: ArrayLike) -> Array:
     if len(shape) != 2:
         raise ValueError(f"controls must have shape (steps, nu) with time leading, got {shape}")
     check_finite("controls", controls)
-    dt = _check_dt(dt)
-    return jnp.sum(jnp.asarray(controls, dtype=float) ** 2) * dt
+    return _control_energy(jnp.asarray(controls, dtype=float), _check_dt(dt))
+
+
+@jax.jit
+def _control_energy(controls: Array, dt: Array) -> Array:
+    return jnp.sum(controls**2) * dt
 
 
 def path_length(positions: ArrayLike) -> Array:
@@ -106,7 +117,11 @@ def path_length(positions: ArrayLike) -> Array:
     Returns:
         Scalar length in the units of ``positions``.
     """
-    positions = _check_positions(positions, 1)
+    return _path_length(_check_positions(positions, 1))
+
+
+@jax.jit
+def _path_length(positions: Array) -> Array:
     return jnp.sum(_norm(jnp.diff(positions, axis=0)))
 
 
@@ -125,7 +140,11 @@ def straightness(positions: ArrayLike) -> Array:
     Returns:
         Dimensionless scalar >= 0.
     """
-    positions = _check_positions(positions, 1)
+    return _straightness(_check_positions(positions, 1))
+
+
+@jax.jit
+def _straightness(positions: Array) -> Array:
     start, chord = positions[0], positions[-1] - positions[0]
     length_squared = jnp.sum(chord**2)
     has_chord = length_squared > 0
@@ -149,8 +168,11 @@ def tangential_velocity(positions: ArrayLike, dt: ArrayLike) -> Array:
     Returns:
         ``(steps+1,)`` speed in (units of positions)/s, e.g. m/s.
     """
-    positions = _check_positions(positions, 3)
-    dt = _check_dt(dt)
+    return _tangential_velocity(_check_positions(positions, 3), _check_dt(dt))
+
+
+@jax.jit
+def _tangential_velocity(positions: Array, dt: Array) -> Array:
     first = -1.5 * positions[0] + 2.0 * positions[1] - 0.5 * positions[2]
     inside = 0.5 * (positions[2:] - positions[:-2])
     last = 1.5 * positions[-1] - 2.0 * positions[-2] + 0.5 * positions[-3]
@@ -169,7 +191,10 @@ class VelocityProfile(NamedTuple):
         symmetry: ``peak_time / T``, with ``T = steps dt`` the duration; 0.5 for a
             symmetric bell, < 0.5 when the peak comes early.
         asymmetry: ``|s(t) - s(T - t)| / |s|`` over the samples; 0 for a
-            mirror-symmetric profile, 0 for a profile that is zero throughout.
+            mirror-symmetric profile.
+
+    A profile that is zero throughout has no peak; its time, symmetry and asymmetry
+    are 0.
     """
 
     peak_count: Array
@@ -177,6 +202,16 @@ class VelocityProfile(NamedTuple):
     peak_speed: Array
     symmetry: Array
     asymmetry: Array
+
+
+def _zigzag_step(carry: tuple, value: Array) -> tuple:
+    """One sample of the hysteresis scan of `_count_peaks`; the carry holds the prominence."""
+    rising, extreme, count, prominence = carry
+    extreme = jnp.where(rising, jnp.minimum(extreme, value), jnp.maximum(extreme, value))
+    rose = rising & (value - extreme > prominence)
+    fell = ~rising & (extreme - value > prominence)
+    switched = rose | fell
+    return (rising ^ switched, jnp.where(switched, value, extreme), count + fell, prominence), None
 
 
 def _count_peaks(signal: Array, prominence: Array) -> Array:
@@ -187,18 +222,8 @@ def _count_peaks(signal: Array, prominence: Array) -> Array:
     above it; while falling, track the highest value and count a peak once the
     signal drops more than `prominence` below it.
     """
-
-    def scan_step(carry, value):
-        rising, extreme, count = carry
-        extreme = jnp.where(rising, jnp.minimum(extreme, value), jnp.maximum(extreme, value))
-        rose = rising & (value - extreme > prominence)
-        fell = ~rising & (extreme - value > prominence)
-        switched = rose | fell
-        carry = (rising ^ switched, jnp.where(switched, value, extreme), count + fell)
-        return carry, None
-
-    start = (jnp.array(True), signal[0], jnp.array(0))
-    (_, _, count), _ = jax.lax.scan(scan_step, start, signal[1:])
+    start = (jnp.array(True), signal[0], jnp.array(0), prominence)
+    (_, _, count, _), _ = jax.lax.scan(_zigzag_step, start, signal[1:])
     return count
 
 
@@ -235,7 +260,11 @@ def velocity_profile(
     dt = _check_dt(dt)
     if is_concrete(threshold) and not 0 <= threshold < 1:
         raise ValueError(f"threshold must be in [0, 1), got {threshold}")
-    speed = jnp.asarray(speed, dtype=float)
+    return _velocity_profile(jnp.asarray(speed, dtype=float), dt, jnp.asarray(threshold, float))
+
+
+@jax.jit
+def _velocity_profile(speed: Array, dt: Array, threshold: Array) -> VelocityProfile:
     peak_index = jnp.argmax(speed)
     peak_speed = speed[peak_index]
     peak_time = peak_index * dt
@@ -247,7 +276,7 @@ def velocity_profile(
         peak_count=_count_peaks(speed, threshold * peak_speed),
         peak_time=peak_time,
         peak_speed=peak_speed,
-        symmetry=peak_time / ((shape[0] - 1) * dt),
+        symmetry=peak_time / ((speed.shape[0] - 1) * dt),
         asymmetry=asymmetry,
     )
 
@@ -268,8 +297,11 @@ def integrated_squared_jerk(positions: ArrayLike, dt: ArrayLike) -> Array:
     Returns:
         Scalar in (units of positions)^2 / s^5, e.g. m^2/s^5.
     """
-    positions = _check_positions(positions, 4)
-    dt = _check_dt(dt)
+    return _integrated_squared_jerk(_check_positions(positions, 4), _check_dt(dt))
+
+
+@jax.jit
+def _integrated_squared_jerk(positions: Array, dt: Array) -> Array:
     jerk = jnp.diff(positions, n=3, axis=0) / dt**3
     squared = jnp.sum(jerk**2, axis=-1)
     return (jnp.sum(squared) + squared[0] + squared[-1]) * dt
