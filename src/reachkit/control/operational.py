@@ -47,7 +47,7 @@ class ComputedTorque(AbstractController):
         expected = self.model.nq if task.space == "joint" else self.model.ny
         if task.dim != expected:
             raise ValueError(
-                f"a {task.space}-space task for {self.model.name} needs targets of dimension "
+                f"the {task.space}-space task for {self.model.name} needs targets of dimension "
                 f"{expected}, got {task.dim}"
             )
         y0, yd0 = self._task_state(task, x0)

@@ -49,6 +49,10 @@ class AbstractPlant(eqx.Module):
     def output(self, x: Array) -> Array:
         """Task output y = h(x), shape (ny,)."""
 
+    def output_reach(self) -> float:
+        """An upper bound of |y| over all states (infinite when there is none)."""
+        return float("inf")
+
     def dynamics(self, x: Array, u: Array) -> Array:
         """x' = a(x) + B(x) u, shape (nx,)."""
         return self.drift(x) + self.control_matrix(x) @ u

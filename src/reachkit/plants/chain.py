@@ -305,6 +305,19 @@ class Chain(AbstractPlant):
     def _revolute(self) -> np.ndarray:
         return np.array([t == "revolute" for t in self.joint_types], dtype=float)
 
+    def output_reach(self) -> float:
+        """Upper bound of the end effector's distance from the base origin [m].
+
+        The sum of the joint and tip offsets, plus the largest extension of each
+        prismatic joint (infinite when unbounded). Necessary, not sufficient: a
+        target beyond it is out of the workspace.
+        """
+        offsets = np.linalg.norm(np.asarray(self.placement_translations), axis=-1).sum()
+        prismatic = np.asarray(self._revolute) == 0
+        extension = np.maximum(np.abs(np.asarray(self.lower)), np.abs(np.asarray(self.upper)))
+        tip = np.linalg.norm(np.asarray(self.tip_translation))
+        return float(offsets + tip + extension[prismatic].sum())
+
     def _check_q(self, name: str, value: Array) -> Array:
         value = jnp.asarray(value)
         check_shape(name, value, (self.nq,))

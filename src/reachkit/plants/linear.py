@@ -111,6 +111,9 @@ class KinematicPlant(AbstractPlant):
     def ny(self) -> int:
         return self.chain.ny
 
+    def output_reach(self) -> float:
+        return self.chain.output_reach()
+
     def drift(self, x: Array) -> Array:
         return jnp.zeros_like(x)
 

@@ -7,9 +7,10 @@ from collections.abc import Callable
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import Array
 
-from .._validate import check_finite, check_shape
+from .._validate import check_finite, check_shape, is_concrete
 from ..control._controller import AbstractController
 from ..plants._plant import AbstractPlant
 from ..task import Task
@@ -104,6 +105,25 @@ def _validate(plant, controller, x0, dt, steps, integrator, noise, key, force_pu
         check_shape("force_pulse.force", force_pulse.force, (plant.ny,))
 
 
+def _validate_task(plant: AbstractPlant, task: Task) -> None:
+    """Refuse output targets of the wrong dimension or outside the plant's reach."""
+    if not isinstance(task, Task):
+        raise TypeError(f"task must be a Task, got {type(task).__name__}")
+    if task.space != "output":
+        return
+    if task.dim != plant.ny:
+        raise ValueError(f"output targets must have the plant's ny = {plant.ny}, got {task.dim}")
+    if is_concrete(task.targets):
+        distance = np.linalg.norm(np.asarray(task.targets), axis=-1)
+        reach = plant.output_reach()
+        if np.any(distance > reach):
+            far = np.asarray(task.targets)[distance > reach].tolist()
+            raise ValueError(
+                f"targets {far} lie outside the workspace: farther than {reach:.4g} m from "
+                "the base, the most the end effector can reach"
+            )
+
+
 def simulate(
     plant: AbstractPlant,
     controller: AbstractController,
@@ -142,6 +162,7 @@ def simulate(
     """
     x0 = jnp.asarray(x0, jnp.float64)
     _validate(plant, controller, x0, dt, steps, integrator, noise, key, force_pulse)
+    _validate_task(plant, task)
     key = jax.random.key(0) if key is None else key
     return _rollout(
         plant, controller, x0, task, float(dt), steps, integrator, float(noise), key, force_pulse
@@ -216,6 +237,7 @@ def simulate_batch(
     if task_batched and task.targets.shape[0] != batch:
         raise ValueError(f"a batch of {task.targets.shape[0]} tasks for {batch} initial states")
     _validate(plant, controller, x0[0], dt, steps, integrator, noise, key, force_pulse)
+    _validate_task(plant, task)
     keys = jax.random.split(jax.random.key(0) if key is None else key, batch)
     return _batch_rollout(
         plant,

@@ -1,0 +1,145 @@
+"""The `reachkit` command line, through typer's CliRunner."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from reachkit import plants
+from reachkit.cli import app, default_q0
+
+runner = CliRunner(env={"COLUMNS": "200"})
+
+
+def invoke(*args: str):
+    return runner.invoke(app, list(args))
+
+
+def test_models_lists_every_model_with_its_dimensions():
+    result = invoke("models")
+    assert result.exit_code == 0, result.output
+    for name in plants.names():
+        assert name in result.output
+    assert "LinearPlant" in result.output and "Chain" in result.output
+    assert "n=3" in result.output  # planar_family's default parameter
+
+
+def test_list_shows_the_demo():
+    result = invoke("list")
+    assert result.exit_code == 0 and "demo-nf-circle" in result.output
+
+
+def test_run_demo_writes_checks_and_figures(tmp_path):
+    result = invoke("run", "demo-nf-circle", "--quick", "--out", str(tmp_path))
+    assert result.exit_code == 0, result.output
+    folder = tmp_path / "demo-nf-circle"
+    records = json.loads((folder / "checks.json").read_text())
+    assert records and all(r["passed"] for r in records)
+    assert (folder / "reaches.png").stat().st_size > 0 and (folder / "arrays.npz").exists()
+    assert "reaches per target" in result.output and "all invariants passed" in result.output
+
+
+def test_reproduce_runs_every_experiment(tmp_path):
+    result = invoke("reproduce", "--quick", "--out", str(tmp_path))
+    assert result.exit_code == 0, result.output
+    assert "Summary" in result.output and (tmp_path / "demo-nf-circle" / "checks.json").exists()
+
+
+def test_run_unknown_experiment_exits_cleanly():
+    result = invoke("run", "nope")
+    assert result.exit_code == 1
+    assert "known experiments: demo-nf-circle" in result.output
+    assert "Traceback" not in result.output
+
+
+def test_simulate_writes_trajectory_and_figure(tmp_path):
+    result = invoke(
+        "simulate",
+        "nori_frezza_arm",
+        "--target",
+        "0.5,0.4",
+        "--duration",
+        "0.3",
+        "--out",
+        str(tmp_path),
+    )
+    assert result.exit_code == 0, result.output
+    with np.load(tmp_path / "trajectory.npz") as trajectory:
+        assert set(trajectory) == {"times", "states", "controls", "outputs", "targets", "finite"}
+        assert trajectory["states"].shape == (301, 4) and trajectory["finite"].all()
+        error = np.linalg.norm(trajectory["outputs"][-1] - [0.5, 0.4])
+    assert error < 1e-4  # computed torque with the exact model, 0.3 s movement
+    assert (tmp_path / "trajectory.png").stat().st_size > 0
+    assert "endpoint error" in result.output
+
+
+def test_simulate_unknown_model_lists_the_known_ones(tmp_path):
+    result = invoke("simulate", "nope", "--target", "0.1,0.2", "--out", str(tmp_path))
+    assert result.exit_code != 0
+    assert "unknown model 'nope'" in result.output
+    for name in plants.names():
+        assert name in result.output
+    assert "Traceback" not in result.output and not (tmp_path / "trajectory.npz").exists()
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["double_integrator", "--target", "1"], "need a chain model"),
+        (["nori_frezza_arm", "--target", "1,2,3"], "ny = 2, got 3"),
+        (["nori_frezza_arm", "--target", "0.5,0.45"], "outside the workspace: farther than 0.67 m"),
+        (["nori_frezza_arm", "--target", "a,b"], "comma-separated numbers"),
+        (["nori_frezza_arm", "--target", "0.5,0.4", "--dt", "0"], "--dt must be a positive number"),
+        (["nori_frezza_arm", "--target", "0.5,0.4", "--duration", "-1"], "duration"),
+        (["nori_frezza_arm", "--target", "0.5,0.4", "--q0", "1,2,3"], "needs 2 joint positions"),
+        (["planar_family", "--param", "m=2", "--target", "0.5,0.4"], "unexpected keyword"),
+        (["nori_frezza_arm", "--controller", "pd", "--space", "output", "--target", "1,1"], "pd"),
+    ],
+)
+def test_simulate_bad_arguments_exit_cleanly(tmp_path, args, message):
+    result = invoke("simulate", *args, "--out", str(tmp_path))
+    assert result.exit_code == 1 and message in result.output.replace("\n", " ")
+    assert "Traceback" not in result.output
+
+
+def test_default_q0_stays_inside_the_joint_limits():
+    np.testing.assert_allclose(default_q0(plants.get("planar_family", n=4)), 0.4)
+    hoap2 = plants.get("hoap2_arm")
+    q = default_q0(hoap2)
+    assert np.all(q > np.asarray(hoap2.lower)) and np.all(q < np.asarray(hoap2.upper))
+
+
+@pytest.fixture
+def without_benchmarks_module():
+    """Forget any imported `benchmarks` package before and after the test."""
+
+    def forget():
+        for name in [m for m in sys.modules if m == "benchmarks" or m.startswith("benchmarks.")]:
+            del sys.modules[name]
+
+    forget()
+    yield
+    forget()
+
+
+def test_bench_outside_a_checkout_says_where_to_run_it(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    result = invoke("bench")
+    assert result.exit_code == 1 and "source checkout" in result.output.replace("\n", " ")
+
+
+def test_bench_runs_the_checkout_benchmarks(tmp_path, monkeypatch, without_benchmarks_module):
+    package = tmp_path / "benchmarks"
+    package.mkdir()
+    (package / "__init__.py").write_text("")
+    (package / "__main__.py").write_text(
+        "def main(argv):\n    print('benchmarks got', argv)\n    return 3\n"
+    )
+    monkeypatch.chdir(tmp_path)
+    result = invoke("bench", "--quick")
+    assert "benchmarks got ['--quick']" in result.output
+    assert result.exit_code == 3
