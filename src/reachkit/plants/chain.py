@@ -203,7 +203,7 @@ class Chain(AbstractPlant):
         task_axes=(0, 1, 2),
         name="chain",
     ):
-        joint_types = tuple(joint_types)
+        joint_types = tuple(str(t) for t in joint_types)
         unknown = [t for t in joint_types if t not in JOINT_TYPES]
         if unknown:
             raise ValueError(f"joint types must be one of {JOINT_TYPES}, got {unknown}")
@@ -274,6 +274,12 @@ class Chain(AbstractPlant):
                 "a link is either massless (mass 0, inertia 0) or has positive mass"
             )
         check_symmetric_positive_definite("inertias", inertias[~massless])
+        carried = np.cumsum(masses[::-1])[::-1]
+        if np.any(carried <= 0):
+            raise ValueError(
+                f"joints {np.flatnonzero(carried <= 0).tolist()} move no mass (every link "
+                "from them to the tip is massless): the mass matrix would be singular"
+            )
         if np.any(np.isnan(np.asarray(self.lower))) or np.any(np.isnan(np.asarray(self.upper))):
             raise ValueError("joint limits must not be NaN")
         check_limits(self.lower, self.upper)
@@ -349,10 +355,10 @@ class Chain(AbstractPlant):
 
     def frame_pose(self, q: Array, i: int) -> tuple[Array, Array]:
         """World rotation (3, 3) and origin (3,) of joint frame i; i = n is the tip."""
-        if not (isinstance(i, int | np.integer) and -self.nq - 1 <= i <= self.nq):
+        if not (isinstance(i, int | np.integer) and 0 <= i <= self.nq):
             raise ValueError(f"frame index must be an integer in [0, {self.nq}], got {i!r}")
         rotations, positions = self.link_poses(q)
-        if i in (self.nq, -1):
+        if i == self.nq:
             return self._tip_from_last(rotations, positions)
         return rotations[i], positions[i]
 

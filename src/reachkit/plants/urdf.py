@@ -22,12 +22,25 @@ from .chain import Chain
 _REVOLUTE = {"JointModelRX": 0, "JointModelRY": 1, "JointModelRZ": 2}
 _REVOLUTE_UNBOUNDED = {"JointModelRUBX": 0, "JointModelRUBY": 1, "JointModelRUBZ": 2}
 _PRISMATIC = {"JointModelPX": 0, "JointModelPY": 1, "JointModelPZ": 2}
+_UNALIGNED = {
+    "JointModelRevoluteUnaligned": "revolute",
+    "JointModelRevoluteUnboundedUnaligned": "revolute",
+    "JointModelPrismaticUnaligned": "prismatic",
+}
 
 
 def _pinocchio():
     import pinocchio
 
     return pinocchio
+
+
+def _single_joint_model(joint):
+    """A Pinocchio model holding only `joint`, to get its neutral configuration."""
+    pin = _pinocchio()
+    model = pin.Model()
+    model.addJoint(0, joint, pin.SE3.Identity(), "joint")
+    return model
 
 
 def _joint_axis(joint) -> tuple[str, np.ndarray]:
@@ -40,10 +53,13 @@ def _joint_axis(joint) -> tuple[str, np.ndarray]:
         return "revolute", unit[_REVOLUTE_UNBOUNDED[short]]
     if short in _PRISMATIC:
         return "prismatic", unit[_PRISMATIC[short]]
-    if short in ("JointModelRevoluteUnaligned", "JointModelRevoluteUnboundedUnaligned"):
-        return "revolute", np.asarray(joint.extract().axis).copy()
-    if short == "JointModelPrismaticUnaligned":
-        return "prismatic", np.asarray(joint.extract().axis).copy()
+    if short in _UNALIGNED:
+        # The axis is the motion subspace S = [linear; angular] at the neutral position.
+        data = joint.createData()
+        joint.calc(data, _pinocchio().neutral(_single_joint_model(joint)))
+        subspace = np.asarray(data.S).reshape(6)
+        kind = _UNALIGNED[short]
+        return kind, (subspace[3:] if kind == "revolute" else subspace[:3]).copy()
     raise ValueError(
         f"joint type {short} is not supported: a chain has revolute and prismatic joints only"
     )
