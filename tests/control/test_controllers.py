@@ -98,12 +98,6 @@ def test_follows_a_jump_and_ends_at_the_second_target():
     assert np.linalg.norm(y - second, axis=1).max() <= np.linalg.norm(Y0 - second) + 1e-4
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="minimum_jerk.py line 22, quintic_coefficients: wrong sign of c5's acceleration "
-    "term; a jump while the reference accelerates (t = T/4) re-plans with a0 != 0 and "
-    "the reference overshoots and snaps back at arrival, so the hand overshoots",
-)
 def test_follows_a_jump_during_acceleration_without_overshoot():
     first, second = Y0 + np.array([0.1, 0.1]), Y0 + np.array([-0.05, 0.15])
     traj, q, _ = rollout(Task.jumps([first, second], [0.0, 0.125], T))
@@ -138,8 +132,12 @@ def test_reaches_a_joint_space_target_along_a_minimum_jerk_joint_path():
 
 
 def test_computed_torque_rejects_a_wrong_target_dimension():
+    x0 = jnp.asarray(X0)
     with pytest.raises(ValueError, match="output-space task for nori_frezza_arm needs targets"):
-        simulate(ARM, CT, X0, Task.reach([0.1, 0.2, 0.3], T), DT, STEPS)
+        CT.init(x0, Task.reach([0.1, 0.2, 0.3], T))
+    with pytest.raises(ValueError, match="joint-space task .* dimension 2, got 3"):
+        CT.init(x0, Task.reach([0.1, 0.2, 0.3], T, space="joint"))
+    # Through simulate, the joint-space dimension is the controller's check.
     with pytest.raises(ValueError, match="joint-space task .* dimension 2, got 3"):
         simulate(ARM, CT, X0, Task.reach([0.1, 0.2, 0.3], T, space="joint"), DT, STEPS)
 
@@ -238,13 +236,6 @@ def test_joint_pd_rejects_an_output_space_task():
         pd.init(jnp.zeros(4), Task.reach([0.1, 0.2, 0.3], 1.0, space="joint"))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=jax.errors.TracerBoolConversionError,
-    reason="pd.py JointPD: `gravity_compensation: bool` is not `eqx.field(static=True)`, so "
-    "a JointPD passed through jax.jit (not eqx.filter_jit) becomes a traced bool and "
-    "`if self.gravity_compensation:` in step raises TracerBoolConversionError",
-)
 def test_joint_pd_is_a_pytree_that_jax_jit_accepts():
     pd = JointPD(VERTICAL, kp=KP, kd=KD)
     x = jnp.array([0.2, -0.4, 0.3, 0.1])

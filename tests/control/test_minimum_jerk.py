@@ -4,7 +4,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from hypothesis import Phase, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import reachkit  # noqa: F401  (enables float64)
@@ -17,13 +17,6 @@ from reachkit.control.minimum_jerk import (
     reference_at,
 )
 from reachkit.task import Task
-
-C5_SIGN_BUG = (
-    "quintic_coefficients (minimum_jerk.py line 22) has the wrong sign on the acceleration "
-    "term of c5: it uses -(a1 - a0) T^2 where the boundary conditions need +(a1 - a0) T^2, "
-    "so the quintic misses p(T), v(T), a(T) whenever a0 != a1 (e.g. start (0,0,0), end "
-    "(0,0,1), T=1 gives p(1)=-1, v(1)=-5, a(1)=-19)"
-)
 
 STATE = st.floats(-2.0, 2.0, allow_nan=False)
 
@@ -66,8 +59,7 @@ def test_quintic_meets_boundary_conditions_with_equal_end_accelerations(
     check_boundary(start, end, duration, c[:, 0])
 
 
-@pytest.mark.xfail(strict=True, reason=C5_SIGN_BUG)
-@settings(max_examples=25, deadline=None, phases=[Phase.generate])  # no shrinking while xfail
+@settings(max_examples=25, deadline=None)
 @given(p0=STATE, v0=STATE, a0=STATE, p1=STATE, v1=STATE, a1=STATE, duration=st.floats(0.2, 3.0))
 def test_quintic_meets_all_six_boundary_conditions(p0, v0, a0, p1, v1, a1, duration):
     start, end = (p0, v0, a0), (p1, v1, a1)
@@ -77,7 +69,6 @@ def test_quintic_meets_all_six_boundary_conditions(p0, v0, a0, p1, v1, a1, durat
     check_boundary(start, end, duration, c[:, 0])
 
 
-@pytest.mark.xfail(strict=True, reason=C5_SIGN_BUG)
 def test_quintic_reaches_a_nonzero_final_acceleration():
     zero = jnp.zeros(1)
     c = quintic_coefficients((zero, zero, zero), (zero, zero, jnp.ones(1)), 1.0)
@@ -190,11 +181,6 @@ def test_follow_schedule_keeps_position_and_velocity_continuous_across_a_jump():
     np.testing.assert_allclose(p[:250], 0.1 * (10 * s**3 - 15 * s**4 + 6 * s**5), atol=1e-13)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason=C5_SIGN_BUG + "; a jump in mid-acceleration re-plans "
-    "with a0 != 0 and the reference snaps to the target at arrival",
-)
 def test_replanned_reference_is_continuous_at_arrival_after_a_jump_during_acceleration():
     # At s = 1/4 the first reach accelerates (a0 = 5.625 D / T^2).
     task = Task.jumps([[0.1], [0.3]], [0.0, 0.125], 0.5)

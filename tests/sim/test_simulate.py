@@ -29,7 +29,10 @@ def constant(u):
     return ConstantControl(jnp.atleast_1d(jnp.asarray(u, jnp.float64)))
 
 
-DUMMY = Task.reach([0.0], 1.0)  # linear plants ignore the task
+def ignored(plant):
+    """A task of the plant's output dimension, for open-loop rollouts that ignore it."""
+    return Task.reach(np.zeros(plant.ny), 1.0)
+
 
 # A damped oscillator qdd = -4 q - 0.4 qd + u, x = [q, qd].
 A_OSC = np.array([[0.0, 1.0], [-4.0, -0.4]])
@@ -62,7 +65,7 @@ def rollout_error(integrator, dt, u):
     """
     c = dt / DT
     plant = LinearPlant(c * A_OSC, c * B_OSC, n_position=1)
-    traj = simulate(plant, constant(u), X0, DUMMY, DT, STEPS, integrator=integrator)
+    traj = simulate(plant, constant(u), X0, ignored(plant), DT, STEPS, integrator=integrator)
     k = round(HORIZON / dt)
     times = dt * np.arange(k + 1)
     exact = exact_zoh(A_OSC, B_OSC, X0, u, times)
@@ -84,7 +87,7 @@ def test_global_error_converges_with_the_integrators_order(integrator, order, u)
 
 def test_rk4_matches_the_matrix_exponential_closely():
     for u in (0.0, 1.5):
-        traj = simulate(OSCILLATOR, constant(u), X0, DUMMY, DT, STEPS)
+        traj = simulate(OSCILLATOR, constant(u), X0, ignored(OSCILLATOR), DT, STEPS)
         exact = exact_zoh(A_OSC, B_OSC, X0, u, np.asarray(traj.times))
         np.testing.assert_allclose(traj.states, exact, rtol=0, atol=1e-9)
     np.testing.assert_allclose(traj.times, DT * np.arange(STEPS + 1), rtol=1e-15)
@@ -96,7 +99,7 @@ def test_zero_input_rollout_of_a_random_stable_system_matches_expm():
     A = a - (np.abs(np.linalg.eigvals(a)).max() + 0.5) * np.eye(4)  # stable
     plant = LinearPlant(A, np.zeros((4, 1)), n_position=2)
     x0 = rng.normal(size=4)
-    traj = simulate(plant, constant(0.0), x0, DUMMY, DT, STEPS)
+    traj = simulate(plant, constant(0.0), x0, ignored(plant), DT, STEPS)
     exact = np.stack([expm(A * t) @ x0 for t in np.asarray(traj.times)])
     np.testing.assert_allclose(traj.states, exact, rtol=0, atol=1e-9)
 
@@ -113,7 +116,9 @@ def energy(states):
 
 
 def harmonic_rollout(integrator):
-    return simulate(HARMONIC, constant(0.0), [1.0, 0.0], DUMMY, DT, STEPS, integrator=integrator)
+    return simulate(
+        HARMONIC, constant(0.0), [1.0, 0.0], ignored(HARMONIC), DT, STEPS, integrator=integrator
+    )
 
 
 def test_semi_implicit_euler_keeps_the_energy_bounded_without_drift():
@@ -144,7 +149,14 @@ NOISE_STEPS, SIGMA = 4000, 0.2  # one compiled noisy rollout, reused by every no
 
 def noisy(key, noise=SIGMA):
     return simulate(
-        INTEGRATOR3, constant(U), np.zeros(3), DUMMY, 0.01, NOISE_STEPS, noise=noise, key=key
+        INTEGRATOR3,
+        constant(U),
+        np.zeros(3),
+        ignored(INTEGRATOR3),
+        0.01,
+        NOISE_STEPS,
+        noise=noise,
+        key=key,
     )
 
 
@@ -173,7 +185,7 @@ def test_control_noise_is_reproducible_from_its_key():
 
 
 def test_zero_noise_applies_the_control_exactly():
-    traj = simulate(INTEGRATOR3, constant(U), np.zeros(3), DUMMY, 0.01, NOISE_STEPS)
+    traj = simulate(INTEGRATOR3, constant(U), np.zeros(3), ignored(INTEGRATOR3), 0.01, NOISE_STEPS)
     np.testing.assert_array_equal(traj.controls, np.tile(U, (NOISE_STEPS, 1)))
     # A key with zero noise changes nothing.
     keyed = noisy(jax.random.key(3), noise=0.0)
@@ -189,20 +201,20 @@ def test_the_noisy_control_is_the_one_integrated():
 
 def test_noise_needs_a_key_and_a_non_negative_level():
     with pytest.raises(ValueError, match="control noise needs a PRNG key"):
-        simulate(INTEGRATOR3, constant(U), np.zeros(3), DUMMY, 0.01, 5, noise=0.1)
+        simulate(INTEGRATOR3, constant(U), np.zeros(3), ignored(INTEGRATOR3), 0.01, 5, noise=0.1)
     with pytest.raises(ValueError, match="noise must be a non-negative"):
         simulate(
             INTEGRATOR3,
             constant(U),
             np.zeros(3),
-            DUMMY,
+            ignored(INTEGRATOR3),
             0.01,
             5,
             noise=-0.1,
             key=jax.random.key(0),
         )
     with pytest.raises(ValueError, match="noise must be a non-negative"):
-        simulate(INTEGRATOR3, constant(U), np.zeros(3), DUMMY, 0.01, 5, noise=np.nan)
+        simulate(INTEGRATOR3, constant(U), np.zeros(3), ignored(INTEGRATOR3), 0.01, 5, noise=np.nan)
 
 
 # ---------------------------------------------------------------- force pulses
@@ -267,13 +279,6 @@ def test_state_is_untouched_before_the_pulse():
     assert np.abs(traj.states[k + 1] - ARM_X0).max() > 1e-4
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="simulate.py _integrate/_rollout_trajectory: rk4 samples force_pulse.at at t + dt, "
-    "so the step that ends at the pulse's start already feels 1/6 of the force (and the "
-    "last pulse step only 5/6): the state at t = start differs from x0 (|dqd| = 0.033 rad/s "
-    "for ForcePulse([5, -3], 0.1, 0.05), dt = 0.01 on nori_frezza_arm from rest)",
-)
 def test_rk4_state_is_untouched_before_the_pulse():
     start = 0.1
     traj = pulse_rollout("rk4", start)
@@ -317,7 +322,7 @@ def test_pulse_acts_only_during_its_window():
 def test_force_pulse_on_a_linear_plant_is_a_type_error():
     pulse = ForcePulse(jnp.zeros(2), 0.0, 0.1)
     with pytest.raises(TypeError, match="no end effector"):
-        simulate(OSCILLATOR, constant(0.0), X0, DUMMY, DT, STEPS, force_pulse=pulse)
+        simulate(OSCILLATOR, constant(0.0), X0, ignored(OSCILLATOR), DT, STEPS, force_pulse=pulse)
 
 
 def test_force_pulse_errors():
@@ -398,7 +403,7 @@ def test_batch_reports_a_blow_up_from_its_first_non_finite_step():
     a, dt, steps = 1e150, 1.0, 6
     plant = LinearPlant([[a]], [[0.0]])
     x0 = np.array([[0.0], [1.0], [1e-200]])
-    traj = simulate_batch(plant, constant(0.0), x0, DUMMY, dt, steps, integrator="euler")
+    traj = simulate_batch(plant, constant(0.0), x0, ignored(plant), dt, steps, integrator="euler")
     # Reference: the same recursion in NumPy.
     expected = np.empty((3, steps + 1))
     expected[:, 0] = x0[:, 0]
@@ -419,12 +424,6 @@ def test_batch_rejects_non_finite_initial_state_in_the_first_row():
         batch(x0, JOINT_TASK, jax.random.key(0))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="simulate.py simulate_batch validates only x0[0] (`_validate(..., x0[0], ...)`): a "
-    "NaN initial state in any other row runs silently (finite all False) while the same NaN "
-    "in row 0 raises ValueError",
-)
 def test_batch_rejects_non_finite_initial_state_in_any_row():
     x0 = BATCH_X0.copy()
     x0[1, 1] = np.nan
@@ -471,21 +470,15 @@ def test_simulate_validates_its_arguments(kwargs, match):
             OSCILLATOR,
             constant(0.0),
             args["x0"],
-            DUMMY,
+            ignored(OSCILLATOR),
             args["dt"],
             args["steps"],
             integrator=args["integrator"],
         )
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="simulate.py _validate: `isinstance(steps, int)` rejects NumPy integers "
-    "(steps=np.int64(5) raises 'steps must be a positive integer, got np.int64(5)'), "
-    "although double_integrator and frame_pose accept np.integer",
-)
 def test_simulate_accepts_numpy_integer_steps():
-    traj = simulate(OSCILLATOR, constant(0.0), X0, DUMMY, DT, np.int64(STEPS))
+    traj = simulate(OSCILLATOR, constant(0.0), X0, ignored(OSCILLATOR), DT, np.int64(STEPS))
     assert traj.states.shape == (STEPS + 1, 2)
 
 
@@ -501,18 +494,31 @@ def test_semi_implicit_needs_position_states():
             no_positions,
             constant(np.zeros(2)),
             np.zeros(2),
-            DUMMY,
+            ignored(no_positions),
             0.01,
             5,
             integrator="semi_implicit",
         )
 
 
+def test_output_tasks_must_fit_the_plant():
+    with pytest.raises(ValueError, match="output targets must have the plant's ny = 2, got 3"):
+        simulate(ARM, constant(np.zeros(2)), ARM_X0, Task.reach([0.1, 0.2, 0.3], 1.0), 0.01, 5)
+    # The arm reaches 0.33 + 0.34 = 0.67 m from the shoulder.
+    with pytest.raises(ValueError, match="outside the workspace"):
+        simulate(ARM, constant(np.zeros(2)), ARM_X0, Task.reach([0.5, 0.5], 1.0), 0.01, 5)
+    far = Task.jumps([[0.3, 0.3], [0.0, 0.7]], [0.0, 0.5], 1.0)
+    with pytest.raises(ValueError, match=r"targets \[\[0.0, 0.7\]\] lie outside the workspace"):
+        simulate_batch(ARM, PD, BATCH_X0, far, 0.01, 5)
+    with pytest.raises(TypeError, match="task must be a Task"):
+        simulate(ARM, constant(np.zeros(2)), ARM_X0, [0.3, 0.3], 0.01, 5)
+
+
 def test_plant_and_controller_types_are_checked():
     with pytest.raises(TypeError, match="plant must be an AbstractPlant"):
-        simulate("arm", constant(0.0), X0, DUMMY, 0.01, 5)
+        simulate("arm", constant(0.0), X0, ignored(OSCILLATOR), 0.01, 5)
     with pytest.raises(TypeError, match="controller must be an AbstractController"):
-        simulate(OSCILLATOR, lambda x, t: 0.0, X0, DUMMY, 0.01, 5)
+        simulate(OSCILLATOR, lambda x, t: 0.0, X0, ignored(OSCILLATOR), 0.01, 5)
 
 
 # ---------------------------------------------------------------- grad

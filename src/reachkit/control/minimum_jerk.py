@@ -19,7 +19,7 @@ def quintic_coefficients(start: tuple, end: tuple, duration: Array) -> Array:
     dp = p1 - p0
     c3 = (20 * dp - (8 * v1 + 12 * v0) * T - (3 * a0 - a1) * T**2) / (2 * T**3)
     c4 = (-30 * dp + (14 * v1 + 16 * v0) * T + (3 * a0 - 2 * a1) * T**2) / (2 * T**4)
-    c5 = (12 * dp - 6 * (v1 + v0) * T - (a1 - a0) * T**2) / (2 * T**5)
+    c5 = (12 * dp - 6 * (v1 + v0) * T + (a1 - a0) * T**2) / (2 * T**5)
     return jnp.stack([p0, v0, a0 / 2, c3, c4, c5])
 
 

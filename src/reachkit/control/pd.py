@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import equinox as eqx
 import jax.numpy as jnp
 from jax import Array
 
@@ -20,7 +21,7 @@ class JointPD(AbstractController):
     model: Chain
     kp: Array
     kd: Array
-    gravity_compensation: bool = True
+    gravity_compensation: bool = eqx.field(static=True, default=True)
 
     def __init__(self, model: Chain, kp=100.0, kd=20.0, gravity_compensation: bool = True):
         self.model = model

@@ -49,6 +49,10 @@ class AbstractPlant(eqx.Module):
     def output(self, x: Array) -> Array:
         """Task output y = h(x), shape (ny,)."""
 
+    def position_rate(self, x: Array, u: Array) -> Array:
+        """The time derivative of the position states, shape (n_position,)."""
+        return self.dynamics(x, u)[: self.n_position]
+
     def output_reach(self) -> float:
         """An upper bound of |y| over all states (infinite when there is none)."""
         return float("inf")

@@ -119,22 +119,92 @@ def link_parameters(masses: Array, coms: Array, inertias: Array) -> Array:
     )
 
 
-def _world_spatial_inertias(rotations: Array, positions: Array, params: Array) -> Array:
-    """6x6 spatial inertias [angular; linear] at the world origin, shape (n, 6, 6).
-
-    Linear in `params`, so the dynamics regressor is exact.
+class SpatialInertia(eqx.Module):
+    """Rigid-body inertias at the world origin in world axes, one per link: mass m,
+    first moment h = m c and rotational inertia I about the origin. This is
+    Featherstone's 6x6 [[I, [h]x], [[h]x^T, m 1]] without forming it (half the
+    work under vmap).
     """
+
+    mass: Array
+    moment: Array
+    rotational: Array
+
+    def apply(self, motion: Array) -> Array:
+        """The momentum (a force [angular; linear]) of motions [angular; linear], (n, 6)."""
+        w, v = motion[..., :3], motion[..., 3:]
+        angular = jnp.einsum("nij,nj->ni", self.rotational, w) + jnp.cross(self.moment, v)
+        return jnp.concatenate([angular, self.mass[:, None] * v - jnp.cross(self.moment, w)], -1)
+
+    def subtree_sums(self) -> SpatialInertia:
+        """Composite inertias: entry i is the sum over links i..n-1."""
+        return jax.tree.map(lambda x: jnp.cumsum(x[::-1], 0)[::-1], self)
+
+
+def _world_inertias(rotations: Array, positions: Array, params: Array) -> SpatialInertia:
+    """Link inertias at the world origin from their parameters, linear in `params`
+    (so the dynamics regressor is exact)."""
     m = params[:, 0]
-    h_world = jnp.einsum("nij,nj->ni", rotations, params[:, 1:4])
-    i_world = rotations @ _inertia_matrix(params[:, 4:]) @ jnp.swapaxes(rotations, -1, -2)
-    sp, sh = skew(positions), skew(h_world)
-    # Moving the reference point from the joint origin p to the world origin.
-    i_origin = i_world - m[:, None, None] * sp @ sp - sp @ sh - sh @ sp
-    h_origin = m[:, None] * positions + h_world
-    sho = skew(h_origin)
-    top = jnp.concatenate([i_origin, sho], -1)
-    bottom = jnp.concatenate([jnp.swapaxes(sho, -1, -2), m[:, None, None] * jnp.eye(3)], -1)
-    return jnp.concatenate([top, bottom], -2)
+    h = jnp.einsum("nij,nj->ni", rotations, params[:, 1:4])
+    i_joint = rotations @ _inertia_matrix(params[:, 4:]) @ jnp.swapaxes(rotations, -1, -2)
+    # From the joint origin p to the world origin (parallel axes, written with h):
+    # I_O = I_p + (m |p|^2 + 2 p.h) 1 - m p p^T - h p^T - p h^T.
+    p = positions
+    scalar = m * jnp.sum(p * p, -1) + 2 * jnp.sum(p * h, -1)
+    outer = (m[:, None] * p)[:, :, None] * p[:, None, :]
+    outer = outer + h[:, :, None] * p[:, None, :] + p[:, :, None] * h[:, None, :]
+    rotational = i_joint + scalar[:, None, None] * jnp.eye(3) - outer
+    return SpatialInertia(m, m[:, None] * p + h, rotational)
+
+
+def _newton_euler(
+    s: Array, inertia: SpatialInertia, qd: Array, qdd: Array, gravity: Array
+) -> Array:
+    """RNEA in world coordinates: link velocities and accelerations are cumulative sums
+    over the joints, the joint torques projections of the subtrees' forces."""
+    joint_velocity = s * qd[:, None]
+    v = jnp.cumsum(joint_velocity, 0)
+    a0 = jnp.concatenate([jnp.zeros(3), -gravity])
+    a = a0 + jnp.cumsum(s * qdd[:, None] + _cross_motion(v, joint_velocity), 0)
+    f = inertia.apply(a) + _cross_force(v, inertia.apply(v))
+    subtree_force = jnp.cumsum(f[::-1], 0)[::-1]
+    return jnp.sum(s * subtree_force, -1)
+
+
+def _composite_rigid_body(s: Array, inertia: SpatialInertia) -> Array:
+    """CRBA: M_ij = S_i . Ic_max(i,j) S_j, Ic_j the composite inertia of links j..n."""
+    forces = inertia.subtree_sums().apply(s)
+    upper = jnp.triu(s @ forces.T)
+    return upper + jnp.triu(upper, 1).T
+
+
+UNROLLED_CHOLESKY_MAX = 12  # above this size, LAPACK's factorization is used
+
+
+def solve_positive_definite(matrix: Array, rhs: Array) -> Array:
+    """x = matrix^-1 rhs for a symmetric positive definite (n, n) matrix, by Cholesky.
+
+    Up to n = 12 the factorization is written out entry by entry: under `vmap`
+    XLA fuses it across the batch, about four times faster than batched LAPACK
+    calls on small matrices. A matrix that is not positive definite gives NaN.
+    """
+    n = matrix.shape[-1]
+    if n > UNROLLED_CHOLESKY_MAX:
+        return jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(matrix), rhs)
+    factor = [[None] * n for _ in range(n)]
+    for j in range(n):
+        diagonal = matrix[j, j] - sum(factor[j][k] ** 2 for k in range(j))
+        factor[j][j] = jnp.sqrt(diagonal)
+        for i in range(j + 1, n):
+            off = matrix[i, j] - sum(factor[i][k] * factor[j][k] for k in range(j))
+            factor[i][j] = off / factor[j][j]
+    y = [None] * n
+    for i in range(n):
+        y[i] = (rhs[i] - sum(factor[i][k] * y[k] for k in range(i))) / factor[i][i]
+    x = [None] * n
+    for i in reversed(range(n)):
+        x[i] = (y[i] - sum(factor[k][i] * x[k] for k in range(i + 1, n))) / factor[i][i]
+    return jnp.stack(x)
 
 
 class Chain(AbstractPlant):
@@ -346,7 +416,8 @@ class Chain(AbstractPlant):
             return (r, p), (r, p)
 
         joints = (self.placement_rotations, self.placement_translations, self.axes, revolute, q)
-        _, (rotations, positions) = lax.scan(step, (jnp.eye(3), jnp.zeros(3)), joints)
+        # Unrolled: XLA then fuses the joints' small products (about 2x faster batched).
+        _, (rotations, positions) = lax.scan(step, (jnp.eye(3), jnp.zeros(3)), joints, unroll=True)
         return rotations, positions
 
     def _tip_from_last(self, rotations: Array, positions: Array) -> tuple[Array, Array]:
@@ -414,20 +485,15 @@ class Chain(AbstractPlant):
         """
         return jnp.concatenate([self.link_parameters().reshape(-1), self.friction])
 
-    def _rnea(self, params: Array, q: Array, qd: Array, qdd: Array, gravity: Array) -> Array:
-        """Recursive Newton-Euler inverse dynamics without friction, shape (n,)."""
+    def _subspaces_and_inertias(self, params: Array, q: Array) -> tuple[Array, SpatialInertia]:
+        """Motion subspaces (n, 6) and link inertias, world frame at the origin."""
         rotations, positions = self.link_poses(q)
         s = self._motion_subspaces(rotations, positions)
-        inertia = _world_spatial_inertias(rotations, positions, params)
-        joint_velocity = s * qd[:, None]
-        v = jnp.cumsum(joint_velocity, 0)
-        a0 = jnp.concatenate([jnp.zeros(3), -gravity])
-        a = a0 + jnp.cumsum(s * qdd[:, None] + _cross_motion(v, joint_velocity), 0)
-        f = jnp.einsum("nij,nj->ni", inertia, a) + _cross_force(
-            v, jnp.einsum("nij,nj->ni", inertia, v)
-        )
-        subtree_force = jnp.cumsum(f[::-1], 0)[::-1]
-        return jnp.sum(s * subtree_force, -1)
+        return s, _world_inertias(rotations, positions, params)
+
+    def _rnea(self, params: Array, q: Array, qd: Array, qdd: Array, gravity: Array) -> Array:
+        """Recursive Newton-Euler inverse dynamics without friction, shape (n,)."""
+        return _newton_euler(*self._subspaces_and_inertias(params, q), qd, qdd, gravity)
 
     def inverse_dynamics(self, q: Array, qd: Array, qdd: Array) -> Array:
         """tau = M(q) qdd + C(q, qd) qd + g(q) + F qd (RNEA), shape (n,) [N m]."""
@@ -450,13 +516,7 @@ class Chain(AbstractPlant):
 
         M_ij = S_i . Ic_max(i,j) S_j with Ic_j the composite inertia of links j..n.
         """
-        rotations, positions = self.link_poses(q)
-        s = self._motion_subspaces(rotations, positions)
-        inertia = _world_spatial_inertias(rotations, positions, self.link_parameters())
-        composite = jnp.cumsum(inertia[::-1], 0)[::-1]
-        forces = jnp.einsum("nij,nj->ni", composite, s)
-        upper = jnp.triu(s @ forces.T)
-        return upper + jnp.triu(upper, 1).T
+        return _composite_rigid_body(*self._subspaces_and_inertias(self.link_parameters(), q))
 
     def coriolis_matrix(self, q: Array, qd: Array) -> Array:
         """C(q, qd) from the Christoffel symbols of M, shape (n, n).
@@ -470,9 +530,11 @@ class Chain(AbstractPlant):
 
     def forward_dynamics(self, q: Array, qd: Array, tau: Array) -> Array:
         """qdd = M(q)^-1 (tau - bias(q, qd)), shape (n,) [rad/s^2]."""
-        tau = self._check_q("tau", tau)
-        factor = jax.scipy.linalg.cho_factor(self.mass_matrix(q))
-        return jax.scipy.linalg.cho_solve(factor, tau - self.bias(q, qd))
+        qd, tau = self._check_q("qd", qd), self._check_q("tau", tau)
+        s, inertia = self._subspaces_and_inertias(self.link_parameters(), q)
+        velocity_torque = _newton_euler(s, inertia, qd, jnp.zeros(self.nq), self.gravity_vector)
+        bias = velocity_torque + self.friction * qd
+        return solve_positive_definite(_composite_rigid_body(s, inertia), tau - bias)
 
     def regressor(self, q: Array, qd: Array, qdd: Array) -> Array:
         """Y(q, qd, qdd) with inverse_dynamics = Y @ inertial_parameters(), shape (n, 11 n).
@@ -511,6 +573,9 @@ class Chain(AbstractPlant):
         q, qd = split_state(x, self.nq)
         return join_state(qd, self.forward_dynamics(q, qd, u))
 
+    def position_rate(self, x: Array, u: Array) -> Array:
+        return x[self.nq :]
+
     def output(self, x: Array) -> Array:
         return self.fk(x[: self.nq])[jnp.asarray(self.task_axes)]
 
@@ -519,7 +584,7 @@ class Chain(AbstractPlant):
         check_shape("force", force, (self.ny,))
         q, _ = split_state(x, self.nq)
         tau = self.output_jacobian(q).T @ force
-        qdd = jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(self.mass_matrix(q)), tau)
+        qdd = solve_positive_definite(self.mass_matrix(q), tau)
         return join_state(jnp.zeros(self.nq), qdd)
 
 

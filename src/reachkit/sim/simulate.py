@@ -60,9 +60,9 @@ class Trajectory(eqx.Module):
 
 
 def _integrate(
-    integrator: str, plant: AbstractPlant, f: Callable, x: Array, t: Array, dt: float
+    integrator: str, plant: AbstractPlant, f: Callable, u: Array, x: Array, t: Array, dt: float
 ) -> Array:
-    """One step of x' = f(x, t) with the control held over the step."""
+    """One step of x' = f(x, t) with the control u held over the step."""
     if integrator == "euler":
         return x + dt * f(x, t)
     if integrator == "semi_implicit":
@@ -70,7 +70,7 @@ def _integrate(
         npos = plant.n_position
         x_rest = x[npos:] + dt * f(x, t)[npos:]
         x_mid = jnp.concatenate([x[:npos], x_rest])
-        return jnp.concatenate([x[:npos] + dt * f(x_mid, t)[:npos], x_rest])
+        return jnp.concatenate([x[:npos] + dt * plant.position_rate(x_mid, u), x_rest])
     k1 = f(x, t)
     k2 = f(x + 0.5 * dt * k1, t + 0.5 * dt)
     k3 = f(x + 0.5 * dt * k2, t + 0.5 * dt)
@@ -89,7 +89,7 @@ def _validate(plant, controller, x0, dt, steps, integrator, noise, key, force_pu
     check_finite("x0", x0)
     if not (isinstance(dt, float | int) and dt > 0):
         raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
-    if not (isinstance(steps, int) and steps >= 1):
+    if not (isinstance(steps, int | np.integer) and steps >= 1):
         raise ValueError(f"steps must be a positive integer, got {steps!r}")
     if integrator not in INTEGRATORS:
         raise ValueError(f"integrator must be one of {INTEGRATORS}, got {integrator!r}")
@@ -165,18 +165,30 @@ def simulate(
     _validate_task(plant, task)
     key = jax.random.key(0) if key is None else key
     return _rollout(
-        plant, controller, x0, task, float(dt), steps, integrator, float(noise), key, force_pulse
+        plant,
+        controller,
+        x0,
+        task,
+        float(dt),
+        int(steps),
+        integrator,
+        float(noise),
+        key,
+        force_pulse,
     )
 
 
 def _rollout_trajectory(
     plant, controller, x0, task, dt, steps, integrator, noise, key, force_pulse
 ):
-    def vector_field(u):
+    def vector_field(u, t_step):
+        # The force, like the control, is sampled at the start of the step and held.
+        force = None if force_pulse is None else force_pulse.at(t_step)
+
         def f(x, t):
             xdot = plant.dynamics(x, u)
-            if force_pulse is not None:
-                xdot = xdot + plant.external_force_effect(x, force_pulse.at(t))
+            if force is not None:
+                xdot = xdot + plant.external_force_effect(x, force)
             return xdot
 
         return f
@@ -188,7 +200,7 @@ def _rollout_trajectory(
         if noise > 0:
             eps = jax.random.normal(jax.random.fold_in(key, k), u.shape)
             u = u * (1.0 + noise * eps)
-        x_next = _integrate(integrator, plant, vector_field(u), x, t, dt)
+        x_next = _integrate(integrator, plant, vector_field(u, t), u, x, t, dt)
         return (x_next, state), (x_next, u)
 
     state0 = controller.init(x0, task)
@@ -237,6 +249,7 @@ def simulate_batch(
     if task_batched and task.targets.shape[0] != batch:
         raise ValueError(f"a batch of {task.targets.shape[0]} tasks for {batch} initial states")
     _validate(plant, controller, x0[0], dt, steps, integrator, noise, key, force_pulse)
+    check_finite("x0", x0)
     _validate_task(plant, task)
     keys = jax.random.split(jax.random.key(0) if key is None else key, batch)
     return _batch_rollout(
@@ -245,7 +258,7 @@ def simulate_batch(
         x0,
         task,
         float(dt),
-        steps,
+        int(steps),
         integrator,
         float(noise),
         keys,
