@@ -1,5 +1,6 @@
 """The named models: their values, their closed forms, and the seeds' printed tables."""
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -11,6 +12,18 @@ from reachkit import plants
 from reachkit.plants.models import HOAP2_LOWER_DEG, TLP_DENSITY
 
 angles = st.floats(-np.pi, np.pi, allow_nan=False)
+NF_ARM = plants.get("nori_frezza_arm")
+HOAP2 = plants.get("hoap2_arm")
+
+
+@jax.jit
+def nf_terms(q, qd):
+    """M, C, hand and g of the Nori-Frezza arm, compiled once for the property tests."""
+    x = jnp.concatenate([q, qd])
+    return NF_ARM.mass_matrix(q), NF_ARM.coriolis_matrix(q, qd), NF_ARM.output(x), NF_ARM.gravity(q)
+
+
+hoap2_fk = jax.jit(lambda q: HOAP2.fk(q))
 rates = st.floats(-5.0, 5.0, allow_nan=False)
 
 # Nori-Frezza Table 1.
@@ -42,15 +55,14 @@ def nf_table2_coriolis(q2, qd1, qd2):
 @settings(max_examples=30, deadline=None)
 @given(angles, angles, rates, rates)
 def test_nori_frezza_arm_derives_from_table1(q1, q2, qd1, qd2):
-    arm = plants.get("nori_frezza_arm")
-    q, qd = jnp.array([q1, q2]), jnp.array([qd1, qd2])
-    np.testing.assert_allclose(arm.mass_matrix(q), nf_mass_matrix_from_table1(q2), atol=1e-12)
+    mass, coriolis, hand, gravity = nf_terms(jnp.array([q1, q2]), jnp.array([qd1, qd2]))
+    np.testing.assert_allclose(mass, nf_mass_matrix_from_table1(q2), atol=1e-12)
     h = M2 * L1 * C2 * np.sin(q2)
     expected_c = np.array([[-h * qd2, -h * (qd1 + qd2)], [h * qd1, 0.0]])
-    np.testing.assert_allclose(arm.coriolis_matrix(q, qd), expected_c, atol=1e-12)
-    hand = [L1 * np.cos(q1) + L2 * np.cos(q1 + q2), L1 * np.sin(q1) + L2 * np.sin(q1 + q2)]
-    np.testing.assert_allclose(arm.output(jnp.concatenate([q, qd])), hand, atol=1e-12)
-    np.testing.assert_allclose(arm.gravity(q), 0.0, atol=1e-15)
+    np.testing.assert_allclose(coriolis, expected_c, atol=1e-12)
+    expected = [L1 * np.cos(q1) + L2 * np.cos(q1 + q2), L1 * np.sin(q1) + L2 * np.sin(q1 + q2)]
+    np.testing.assert_allclose(hand, expected, atol=1e-12)
+    np.testing.assert_allclose(gravity, 0.0, atol=1e-15)
 
 
 @settings(max_examples=30, deadline=None)
@@ -62,14 +74,12 @@ def test_table2_prints_m_and_c_at_half_the_table1_physics(q2, qd1, qd2):
     is within 1e-4 of ours, an entry with two coefficients within 2e-4 + 1e-4 |qd|
     for C): the physics of Table 1 (our model) is right and Table 2 is a misprint.
     """
-    arm = plants.get("nori_frezza_arm")
-    q = jnp.array([0.0, q2])
-    np.testing.assert_allclose(arm.mass_matrix(q), 2 * nf_table2_mass_matrix(q2), rtol=0, atol=2e-4)
-    c = arm.coriolis_matrix(q, jnp.array([qd1, qd2]))
+    mass, c, _, _ = nf_terms(jnp.array([0.0, q2]), jnp.array([qd1, qd2]))
+    np.testing.assert_allclose(mass, 2 * nf_table2_mass_matrix(q2), rtol=0, atol=2e-4)
     c_tol = 1e-4 * (abs(qd1) + abs(qd2)) + 1e-12
     np.testing.assert_allclose(c, 2 * nf_table2_coriolis(q2, qd1, qd2), rtol=0, atol=c_tol)
     # ... and it is not Table 1's physics as printed.
-    assert not np.allclose(arm.mass_matrix(q), nf_table2_mass_matrix(q2), rtol=0.1)
+    assert not np.allclose(mass, nf_table2_mass_matrix(q2), rtol=0.1)
 
 
 def test_table3_output_is_the_arm_with_x_and_y_exchanged():
@@ -120,10 +130,9 @@ def rot(axis, angle):
 @given(st.lists(angles, min_size=4, max_size=4))
 def test_hoap2_kinematics_follow_the_reference_formula(q):
     """p = R_y(q1) R_z(q2) R_x(q3) (T(0.101) + R_y(q4) T(0.100)) (shared/reference/hoap2_arm.md)."""
-    arm = plants.get("hoap2_arm")
     shoulder = rot("y", q[0]) @ rot("z", q[1]) @ rot("x", q[2])
     expected = shoulder @ (np.array([0.101, 0, 0]) + rot("y", q[3]) @ np.array([0.100, 0, 0]))
-    np.testing.assert_allclose(arm.fk(jnp.array(q)), expected, atol=1e-12)
+    np.testing.assert_allclose(hoap2_fk(jnp.array(q)), expected, atol=1e-12)
 
 
 def test_hoap2_limits_keep_the_seeds_lower_bounds():
