@@ -2,10 +2,10 @@
 
 For each model and batch size, on the same random states:
 - dynamics: mass matrix + bias forces per state; Pinocchio: crba + nonLinearEffects;
-- step: one simulated step per state (JointPD with gravity compensation,
-  semi-implicit Euler, i.e. one forward dynamics and one gravity evaluation),
-  measured over a rollout; Pinocchio: one `aba` call per state, the cheapest
-  step Pinocchio offers from Python (the PD law left out in its favour).
+- step: one simulated step per state (a joint PD law, semi-implicit Euler:
+  one forward dynamics, plus the recorded output and target), measured over a
+  rollout; Pinocchio: one `aba` call per state, the forward dynamics alone
+  (the PD law and the integration left out in its favour).
 Ratios are reachkit / Pinocchio per state: below 1 means reachkit is faster.
 The growth exponent is the slope of log(cost) against log(n) for the planar
 chains.
@@ -83,7 +83,7 @@ def _our_times(chain: Chain, q: np.ndarray, qd: np.ndarray) -> tuple[float, floa
     dynamics = jax.jit(jax.vmap(lambda a, b: (chain.mass_matrix(a), chain.bias(a, b))))
     t_dyn = best_time(lambda: dynamics(qj, qdj)) / batch
     x0 = jnp.concatenate([qj, qdj], -1)
-    controller = JointPD(chain, kp=10.0, kd=1.0)
+    controller = JointPD(chain, kp=10.0, kd=1.0, gravity_compensation=False)
     task = Task.reach(jnp.zeros(chain.nq), 1.0, space="joint")
 
     def rollout():

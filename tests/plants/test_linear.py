@@ -7,7 +7,7 @@ import pytest
 from scipy.linalg import expm
 
 import reachkit  # noqa: F401  (enables float64)
-from reachkit.control import AbstractController
+from reachkit.control import ConstantControl
 from reachkit.plants import (
     KinematicPlant,
     LinearPlant,
@@ -18,19 +18,6 @@ from reachkit.plants import (
 )
 from reachkit.sim import simulate
 from reachkit.task import Task
-
-
-class ConstantControl(AbstractController):
-    """u(t) = u, whatever the state: the open-loop input of a test."""
-
-    u: jax.Array
-
-    def init(self, x0, task):
-        return None
-
-    def step(self, state, x, t):
-        return self.u, state
-
 
 # ---------------------------------------------------------------- LinearPlant
 

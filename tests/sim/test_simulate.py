@@ -7,22 +7,10 @@ import pytest
 from scipy.linalg import expm
 
 import reachkit  # noqa: F401  (enables float64)
-from reachkit.control import AbstractController, JointPD
+from reachkit.control import ConstantControl, JointPD
 from reachkit.plants import KinematicPlant, LinearPlant, get
 from reachkit.sim import ForcePulse, Trajectory, simulate, simulate_batch, stack_tasks
 from reachkit.task import Task
-
-
-class ConstantControl(AbstractController):
-    """u(t) = u, whatever the state: the open-loop input of a test."""
-
-    u: jax.Array
-
-    def init(self, x0, task):
-        return None
-
-    def step(self, state, x, t):
-        return self.u, state
 
 
 def constant(u):

@@ -34,7 +34,9 @@ class ForcePulse(eqx.Module):
             raise ValueError(f"pulse duration must be positive, got {self.duration}")
 
     def at(self, t: Array) -> Array:
-        active = (t >= self.start) & (t < self.start + self.duration)
+        # Sample times k dt carry rounding errors: an edge within 1 ns counts as reached.
+        edge = 1e-9
+        active = (t >= self.start - edge) & (t < self.start + self.duration - edge)
         return jnp.where(active, jnp.asarray(self.force, jnp.float64), 0.0)
 
 
