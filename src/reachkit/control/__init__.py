@@ -3,6 +3,7 @@ primitives' building blocks (LQ problems, primitive sets, feedback linearization
 optimal convergence points)."""
 
 from ._controller import AbstractController as AbstractController
+from .chain_primitives import ChainPrimitives as ChainPrimitives
 from .feedback_linearization import IOLinearizingController as IOLinearizingController
 from .feedback_linearization import io_linearization as io_linearization
 from .feedback_linearization import state_linearizing_torque as state_linearizing_torque

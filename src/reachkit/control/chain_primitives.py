@@ -1,0 +1,172 @@
+"""Motion primitives for kinematic chains by state feedback linearization
+(Nori & Frezza 2005, section 5.1).
+
+The input to state linearizing feedback u = M(q) v + C(q, qd) qd + N(q, qd)
+(eq. (28)) turns the chain (1) into the double integrator qdd = v, whose state
+space realization z' = A z + B v, A = [[0, I], [0, 0]], B = [[0], [I]] (eq. (29))
+has the chain's state as its state, z = x = [q, qd] (n = 2 m). The linear
+primitives phi^k of section 4.2 (eq. (26), `PrimitiveSet`) for (29), with n + 1
+convergence points x_f^k, combine with combinators lambda(x_f) that sum to one
+(eq. (15)), so that
+
+    u = M(q) sum_k lambda_k phi^k + C qd + N = sum_k lambda_k Phi^k(x0, x, t),
+    Phi^k(x0, x, t) = M(q) phi^k(x0, x, t) + C(q, qd) qd + N(q, qd),
+
+and each Phi^k alone drives the chain to x_f^k from any x0 in time T: the n + 1
+primitives Phi^k solve problem 1 for the nonlinear chain.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+from jax import Array
+
+from .._validate import check_shape, is_concrete
+from ..plants.chain import Chain
+from ..task import Task
+from ._controller import AbstractController
+from .lq import AbstractFixedFinalState, integrator_chain, minimum_energy
+from .primitives import ConstantGain, PrimitiveSet, TerminalGain
+
+
+def basis_convergence_points(n: int) -> Array:
+    """The n + 1 convergence points e_1, ..., e_n, 0 of R^n, (n + 1, n).
+
+    They satisfy the solvability condition (17) (the differences e_k - 0 span R^n),
+    and their combinators are explicit: lambda_k(x_f) = x_f,k for k <= n and
+    lambda_{n+1} = 1 - sum_k x_f,k (eq. (19)). Units are those of the state
+    x = [q, qd]: e_k is 1 rad (or m) on joint k for k <= m, 1 rad/s on joint k - m
+    for k > m.
+    """
+    return jnp.vstack([jnp.eye(n), jnp.zeros((1, n))])
+
+
+class ChainPrimitivesState(eqx.Module):
+    """The state of `ChainPrimitives`: the initial state x0 (2 m,) the primitives
+    are planned from, and the combinators lambda (n + 1,) of the target."""
+
+    x0: Array
+    combinators: Array
+
+
+class ChainPrimitives(AbstractController):
+    """u = sum_k lambda_k(x_f) Phi^k(x0, x, t) for a kinematic chain (section 5.1).
+
+    Parameters
+    ----------
+    model: the controller's `Chain` model (M, C, N of eq. (28)); the simulated
+        plant may differ from it.
+    T: movement time (s) of the primitives (used unless `problem` is given).
+    convergence_points: (K, 2 m) states x_f^k = [q_f^k, qd_f^k], K >= 2 m + 1,
+        satisfying (17); default `basis_convergence_points(2 m)` (the unit basis of
+        the state space and the origin).
+    problem: the reaching problem on the double integrator (29) whose gains build
+        the phi^k (eq. (23)); default `minimum_energy(A, B, T)` (eq. (11)).
+    feedback: the gain G (m, 2 m) of eq. (26) on the error z - z_d^k (an array,
+        `ConstantGain` or `TerminalGain`), e.g. G = [-Kp I, -Kd I]; None for the
+        feedforward primitives alone (the linearization (28) is feedback anyway).
+
+    Task: `Task.reach(target, T, space="joint")` with target either the full
+    final state x_f = [q_f, qd_f] (2 m,) or the final joint angles q_f (m,),
+    meaning x_f = [q_f, 0] (rest at the end). Only the first target segment is
+    used (no re-planning on jumps); the task's duration must equal the
+    primitives' T when both are concrete. The primitives are defined on
+    [0, T]; beyond T they extrapolate the gains of eq. (22) and mean nothing.
+
+    Raises
+    ------
+    ValueError: a model that is not a Chain, convergence points of the wrong
+        shape or violating (17) (from `PrimitiveSet`), a problem whose (A, B) are
+        not those of (29).
+    """
+
+    model: Chain
+    primitive_set: PrimitiveSet
+
+    def __init__(
+        self,
+        model: Chain,
+        T=None,
+        *,
+        convergence_points=None,
+        problem: AbstractFixedFinalState | None = None,
+        feedback: Array | ConstantGain | TerminalGain | None = None,
+    ):
+        if not isinstance(model, Chain):
+            raise TypeError(f"model must be a reachkit Chain, got {type(model).__name__}")
+        m = model.nq
+        A, B = integrator_chain(2, m)
+        if problem is None:
+            if T is None:
+                raise ValueError("give the movement time T or a problem")
+            problem = minimum_energy(A, B, T)
+        check_shape("problem.A", problem.A, (2 * m, 2 * m))
+        check_shape("problem.B", problem.B, (2 * m, m))
+        if is_concrete(problem.A, problem.B) and not (
+            np.allclose(problem.A, A) and np.allclose(problem.B, B)
+        ):
+            raise ValueError("the problem must be posed on the double integrator (29)")
+        if convergence_points is None:
+            convergence_points = basis_convergence_points(2 * m)
+        self.model = model
+        self.primitive_set = PrimitiveSet(problem, convergence_points, feedback=feedback)
+
+    @property
+    def T(self) -> Array:
+        """The movement time of the primitives (s)."""
+        return self.primitive_set.problem.T
+
+    @property
+    def convergence_points(self) -> Array:
+        """x_f^k (K, 2 m), the state each Phi^k drives the chain to."""
+        return self.primitive_set.convergence_points
+
+    def final_state(self, target: Array) -> Array:
+        """x_f (2 m,) from a target x_f (2 m,) or q_f (m,) (then qd_f = 0)."""
+        target = jnp.asarray(target, jnp.float64)
+        m = self.model.nq
+        if target.shape == (m,):
+            return jnp.concatenate([target, jnp.zeros(m)])
+        check_shape("target", target, (2 * m,))
+        return target
+
+    def combinators(self, target: Array) -> Array:
+        """lambda (K,) with sum 1 and sum_k lambda_k x_f^k = x_f, eqs. (15), (19)."""
+        return self.primitive_set.combinators(self.final_state(target))
+
+    def linear_primitives(self, x0: Array, x: Array, t: Array) -> Array:
+        """phi^k(x0, x, t) (K, m) of the double integrator (29), eq. (26)."""
+        return self.primitive_set.primitives(x0, x, t)
+
+    def primitives(self, x0: Array, x: Array, t: Array) -> Array:
+        """Every Phi^k(x0, x, t) = M(q) phi^k(x0, x, t) + C(q, qd) qd + N(q, qd), (K, m)
+        [N m] (section 5.1; N includes gravity and the model's joint friction)."""
+        m = self.model.nq
+        q, qd = x[:m], x[m:]
+        phi = self.linear_primitives(x0, x, t)
+        return phi @ self.model.mass_matrix(q).T + self.model.bias(q, qd)
+
+    def control(self, x0: Array, x: Array, t: Array, target: Array) -> Array:
+        """u = sum_k lambda_k(x_f) Phi^k(x0, x, t) (m,), section 5.1."""
+        return self.combinators(target) @ self.primitives(x0, x, t)
+
+    def init(self, x0: Array, task: Task) -> ChainPrimitivesState:
+        m = self.model.nq
+        if task.space != "joint" or task.dim not in (m, 2 * m):
+            raise ValueError(
+                f"ChainPrimitives needs a joint-space task with target x_f ({2 * m},) or "
+                f"q_f ({m},), got a {task.space} task of dimension {task.dim}"
+            )
+        if is_concrete(task.duration, self.T) and not np.isclose(task.duration, self.T):
+            raise ValueError(
+                f"the task's duration {float(task.duration)} s differs from the "
+                f"primitives' movement time T = {float(self.T)} s"
+            )
+        x0 = jnp.asarray(x0, jnp.float64)
+        check_shape("x0", x0, (2 * m,))
+        return ChainPrimitivesState(x0, self.combinators(task.targets[0]))
+
+    def step(self, state: ChainPrimitivesState, x: Array, t: Array):
+        return state.combinators @ self.primitives(state.x0, x, t), state
