@@ -15,5 +15,5 @@ from .minimum_jerk import minimum_jerk as minimum_jerk
 from .open_loop import ConstantControl as ConstantControl
 from .operational import ComputedTorque as ComputedTorque
 from .pd import JointPD as JointPD
-from .time_scaling import TimeScaledPrimitives as TimeScaledPrimitives
 from .primitives import PrimitiveSet as PrimitiveSet
+from .time_scaling import TimeScaledPrimitives as TimeScaledPrimitives
