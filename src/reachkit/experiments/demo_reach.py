@@ -21,9 +21,8 @@ from ..control import ComputedTorque
 from ..plants import Chain
 from ..sim import Task, Trajectory, simulate_batch, stack_tasks
 from .base import Check, Experiment, ExperimentConfig, Result, Table, invariant, register
+from .reach_checks import endpoint_check, single_peak_check, straightness_check
 
-ENDPOINT_TOLERANCE = 1e-3  # m
-STRAIGHTNESS_TOLERANCE = 0.01  # max deviation / straight-segment length
 CONDITION_LIMIT = 10.0  # largest hand-Jacobian condition number along the paths
 
 
@@ -88,33 +87,12 @@ class DemoReach(Experiment):
 
     def checks(self, result: Result) -> list[Check]:
         """Endpoint error, straightness, single-peaked speed, finite states, conditioning."""
-        error_mm = 1e3 * result["endpoint_error"].max()
-        straightness_pct = 100 * result["straightness"].max()
-        peaks = result["peak_count"]
         finite = result["finite"].all(axis=-1)
         condition = result["condition"].max()
         return [
-            invariant(
-                "endpoint error [mm]",
-                "largest |y(T) - target| < 1 mm",
-                error_mm,
-                1e3 * ENDPOINT_TOLERANCE,
-                error_mm < 1e3 * ENDPOINT_TOLERANCE,
-            ),
-            invariant(
-                "straightness [%]",
-                "largest deviation from the straight segment < 1% of its length",
-                straightness_pct,
-                100 * STRAIGHTNESS_TOLERANCE,
-                straightness_pct < 100 * STRAIGHTNESS_TOLERANCE,
-            ),
-            invariant(
-                "single-peaked speed",
-                "each tangential-velocity profile has one peak",
-                "peak counts " + ", ".join(str(int(p)) for p in peaks),
-                "1 each",
-                bool(np.all(peaks == 1)),
-            ),
+            endpoint_check("endpoint error [mm]", result["endpoint_error"]),
+            straightness_check("straightness [%]", result["straightness"]),
+            single_peak_check("single-peaked speed", result["peak_count"]),
             invariant(
                 "finite states",
                 "every state of every rollout is finite",

@@ -34,9 +34,13 @@ from ..plants import Chain
 from ..sim import Task, simulate_batch, stack_tasks
 from .base import Check, Experiment, ExperimentConfig, Result, Table, invariant, register, seed
 from .demo_reach import _trajectory_arrays, angle_deg
+from .reach_checks import (
+    STRAIGHTNESS_TOLERANCE,
+    endpoint_check,
+    single_peak_check,
+    straightness_check,
+)
 
-ENDPOINT_TOLERANCE = 1e-3  # m
-STRAIGHTNESS_TOLERANCE = 0.01  # max deviation / straight-segment length
 SYMMETRY_TOLERANCE = 0.05  # |peak time / T - 0.5|
 FAMILIES = ("minimum_energy", "minimum_jerk")
 FAMILY_LABELS = {"minimum_energy": "minimum energy", "minimum_jerk": "minimum jerk"}
@@ -175,37 +179,21 @@ class NFFig2(Experiment):
         """Invariants: endpoint error (both), minimum-jerk straightness and symmetric
         single-peaked speed, finite states. Seed: section 8's claims (a) and (b) on
         the minimum-energy reaches."""
-        checks = []
-        for family in FAMILIES:
-            error_mm = 1e3 * result[f"{family}/endpoint_error"].max()
-            checks.append(
-                invariant(
-                    f"{FAMILY_LABELS[family]}: endpoint error [mm]",
-                    "largest |y(T) - y_f| < 1 mm with the exact model",
-                    error_mm,
-                    1e3 * ENDPOINT_TOLERANCE,
-                    error_mm < 1e3 * ENDPOINT_TOLERANCE,
-                )
+        checks = [
+            endpoint_check(
+                f"{FAMILY_LABELS[family]}: endpoint error [mm]", result[f"{family}/endpoint_error"]
             )
-        jerk_straight = 100 * result["minimum_jerk/straightness"].max()
-        jerk_peaks = result["minimum_jerk/peak_count"]
+            for family in FAMILIES
+        ]
         jerk_symmetry = result["minimum_jerk/symmetry"]
         worst = float(jerk_symmetry[np.argmax(np.abs(jerk_symmetry - 0.5))])
         finite = np.stack([result[f"{f}/finite"] for f in FAMILIES]).all(axis=-1)
         checks += [
-            invariant(
-                "minimum jerk: straightness [%]",
-                "largest deviation from the straight segment < 1% of its length",
-                jerk_straight,
-                100 * STRAIGHTNESS_TOLERANCE,
-                jerk_straight < 100 * STRAIGHTNESS_TOLERANCE,
+            straightness_check(
+                "minimum jerk: straightness [%]", result["minimum_jerk/straightness"]
             ),
-            invariant(
-                "minimum jerk: single-peaked speed",
-                "each tangential-velocity profile has one peak",
-                "peak counts " + ", ".join(str(int(p)) for p in jerk_peaks),
-                "1 each",
-                bool(np.all(jerk_peaks == 1)),
+            single_peak_check(
+                "minimum jerk: single-peaked speed", result["minimum_jerk/peak_count"]
             ),
             invariant(
                 "minimum jerk: speed symmetry",

@@ -1,0 +1,38 @@
+"""Invariant checks shared by the reaching experiments (endpoint, straightness, peaks)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .base import Check, invariant
+
+ENDPOINT_TOLERANCE = 1e-3  # m
+STRAIGHTNESS_TOLERANCE = 0.01  # max deviation / straight-segment length
+
+
+def endpoint_check(name: str, errors: np.ndarray) -> Check:
+    """The largest endpoint error [m] of a batch of reaches is below 1 mm."""
+    error_mm = 1e3 * float(np.max(errors))
+    tolerance_mm = 1e3 * ENDPOINT_TOLERANCE
+    return invariant(
+        name, "largest |y(T) - target| < 1 mm", error_mm, tolerance_mm, error_mm < tolerance_mm
+    )
+
+
+def straightness_check(name: str, straightness: np.ndarray) -> Check:
+    """The largest straightness (deviation / path length) of a batch is below 1%."""
+    percent = 100 * float(np.max(straightness))
+    tolerance = 100 * STRAIGHTNESS_TOLERANCE
+    claim = "largest deviation from the straight segment < 1% of its length"
+    return invariant(name, claim, percent, tolerance, percent < tolerance)
+
+
+def single_peak_check(name: str, peak_counts: np.ndarray) -> Check:
+    """Every tangential-velocity profile of a batch has exactly one peak."""
+    return invariant(
+        name,
+        "each tangential-velocity profile has one peak",
+        "peak counts " + ", ".join(str(int(p)) for p in peak_counts),
+        "1 each",
+        bool(np.all(np.asarray(peak_counts) == 1)),
+    )
