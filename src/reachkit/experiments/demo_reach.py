@@ -21,7 +21,7 @@ from ..control import ComputedTorque
 from ..plants import Chain
 from ..sim import Task, Trajectory, simulate_batch, stack_tasks
 from .base import Check, Experiment, ExperimentConfig, Result, Table, invariant, register
-from .reach_checks import endpoint_check, single_peak_check, straightness_check
+from .reach_checks import endpoint_check, reach_metrics, single_peak_check, straightness_check
 
 CONDITION_LIMIT = 10.0  # largest hand-Jacobian condition number along the paths
 
@@ -184,19 +184,8 @@ def _measure(arm: Chain, outputs: jax.Array, targets: jax.Array, q: jax.Array, d
     """The metrics of `_metrics`, vmapped over the batch and compiled once."""
 
     def one(outputs, target, q):
-        speed = analysis.tangential_velocity(outputs, dt)
-        profile = analysis.velocity_profile(speed, dt)
         condition = jax.vmap(lambda qk: analysis.jacobian_condition(arm.output_jacobian(qk)))(q)
-        return {
-            "endpoint_error": analysis.endpoint_error(outputs, target),
-            "straightness": analysis.straightness(outputs),
-            "path_length": analysis.path_length(outputs),
-            "speed": speed,
-            "peak_count": profile.peak_count,
-            "peak_time": profile.peak_time,
-            "peak_speed": profile.peak_speed,
-            "condition": jnp.max(condition),
-        }
+        return {**reach_metrics(outputs, target, dt), "condition": jnp.max(condition)}
 
     return jax.vmap(one)(outputs, targets, q)
 

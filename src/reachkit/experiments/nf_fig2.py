@@ -20,7 +20,7 @@ import numpy as np
 from jax import Array
 from matplotlib.figure import Figure
 
-from .. import analysis, plants
+from .. import plants
 from ..control._controller import AbstractController
 from ..control.feedback_linearization import io_linearization, output_state
 from ..control.lq import integrator_chain, minimum_energy
@@ -37,6 +37,7 @@ from .demo_reach import _trajectory_arrays, angle_deg
 from .reach_checks import (
     STRAIGHTNESS_TOLERANCE,
     endpoint_check,
+    reach_metrics,
     single_peak_check,
     straightness_check,
 )
@@ -306,20 +307,8 @@ def _metrics(outputs: Array, targets: Array, dt: float) -> Result:
 @eqx.filter_jit
 def _measure(outputs: Array, targets: Array, dt: float):
     def one(outputs, target):
-        speed = analysis.tangential_velocity(outputs, dt)
-        profile = analysis.velocity_profile(speed, dt)
-        return {
-            "endpoint_error": analysis.endpoint_error(outputs, target),
-            "straightness": analysis.straightness(outputs),
-            "path_length": analysis.path_length(outputs),
-            "speed": speed,
-            "peak_count": profile.peak_count,
-            "peak_time": profile.peak_time,
-            "peak_speed": profile.peak_speed,
-            "symmetry": profile.symmetry,
-            "asymmetry": profile.asymmetry,
-            "peak_to_mean": profile.peak_speed / jnp.mean(speed),
-        }
+        metrics = reach_metrics(outputs, target, dt)
+        return {**metrics, "peak_to_mean": metrics["peak_speed"] / jnp.mean(metrics["speed"])}
 
     return jax.vmap(one)(outputs, targets)
 

@@ -1,9 +1,11 @@
-"""Invariant checks shared by the reaching experiments (endpoint, straightness, peaks)."""
+"""Metrics and invariant checks shared by the reaching experiments."""
 
 from __future__ import annotations
 
 import numpy as np
+from jax import Array
 
+from .. import analysis
 from .base import Check, invariant
 
 ENDPOINT_TOLERANCE = 1e-3  # m
@@ -36,3 +38,21 @@ def single_peak_check(name: str, peak_counts: np.ndarray) -> Check:
         "1 each",
         bool(np.all(np.asarray(peak_counts) == 1)),
     )
+
+
+def reach_metrics(outputs: Array, target: Array, dt: float) -> dict[str, Array]:
+    """Endpoint error [m], straightness, path length [m], speed [m/s] and its profile
+    (peak count, time, speed, symmetry, asymmetry) of one reach; jittable, vmappable."""
+    speed = analysis.tangential_velocity(outputs, dt)
+    profile = analysis.velocity_profile(speed, dt)
+    return {
+        "endpoint_error": analysis.endpoint_error(outputs, target),
+        "straightness": analysis.straightness(outputs),
+        "path_length": analysis.path_length(outputs),
+        "speed": speed,
+        "peak_count": profile.peak_count,
+        "peak_time": profile.peak_time,
+        "peak_speed": profile.peak_speed,
+        "symmetry": profile.symmetry,
+        "asymmetry": profile.asymmetry,
+    }
