@@ -2,31 +2,15 @@
 
 from __future__ import annotations
 
-import io
 import json
 
 import equinox as eqx
 import numpy as np
-import pytest
-from rich.console import Console
 
 from reachkit import plants
 from reachkit.experiments import DemoReach, ExperimentConfig
-from reachkit.report import run_experiment
 
 ID = "demo-nf-circle"
-
-
-@pytest.fixture(scope="module")
-def outcome(tmp_path_factory):
-    console = Console(file=io.StringIO(), width=150)
-    return run_experiment(ID, tmp_path_factory.mktemp("results"), quick=True, console=console)
-
-
-@pytest.fixture(scope="module")
-def arrays(outcome):
-    with np.load(outcome.arrays) as stored:
-        return dict(stored)
 
 
 def test_demo_invariants_pass(outcome):

@@ -2,13 +2,10 @@
 
 from __future__ import annotations
 
-import io
 import json
 
 import equinox as eqx
 import numpy as np
-import pytest
-from rich.console import Console
 
 from reachkit import plants
 from reachkit.experiments import ExperimentConfig
@@ -25,20 +22,6 @@ CHECK_NAMES = {
     "minimum energy: straight paths (a)",
     "minimum energy: single-peaked symmetric speed (b)",
 }
-
-
-@pytest.fixture(scope="module")
-def outcome(tmp_path_factory):
-    from reachkit.report import run_experiment
-
-    console = Console(file=io.StringIO(), width=150)
-    return run_experiment(ID, tmp_path_factory.mktemp("results"), quick=True, console=console)
-
-
-@pytest.fixture(scope="module")
-def arrays(outcome):
-    with np.load(outcome.arrays) as stored:
-        return dict(stored)
 
 
 def test_invariants_pass_and_checks_json_has_the_documented_keys(outcome):

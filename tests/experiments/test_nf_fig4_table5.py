@@ -2,12 +2,9 @@
 
 from __future__ import annotations
 
-import io
 import json
 
 import numpy as np
-import pytest
-from rich.console import Console
 
 from reachkit.experiments import ExperimentConfig
 from reachkit.experiments.nf_fig4_table5 import NFFig4Table5
@@ -21,14 +18,6 @@ CHECK_NAMES = {
     "equally spaced convergence points",
 }
 FIELDS = {"name", "kind", "claim", "measured", "tolerance", "passed", "note"}
-
-
-@pytest.fixture(scope="module")
-def outcome(tmp_path_factory):
-    from reachkit.report import run_experiment
-
-    console = Console(file=io.StringIO(), width=150)
-    return run_experiment(ID, tmp_path_factory.mktemp("results"), quick=True, console=console)
 
 
 def test_invariants_pass_and_checks_json_has_the_keys(outcome):
