@@ -16,4 +16,5 @@ from .open_loop import ConstantControl as ConstantControl
 from .operational import ComputedTorque as ComputedTorque
 from .pd import JointPD as JointPD
 from .primitives import PrimitiveSet as PrimitiveSet
+from .task_primitives import TaskPrimitiveController as TaskPrimitiveController
 from .time_scaling import TimeScaledPrimitives as TimeScaledPrimitives

@@ -21,15 +21,8 @@ from jax import Array
 from matplotlib.figure import Figure
 
 from .. import plants
-from ..control._controller import AbstractController
-from ..control.feedback_linearization import io_linearization, output_state
-from ..control.lq import integrator_chain, minimum_energy
-from ..control.primitives import (
-    TABLE4_CONVERGENCE_POINTS,
-    TABLE4_GAIN,
-    PrimitiveSet,
-    table4_primitives,
-)
+from ..control.primitives import table4_primitives
+from ..control.task_primitives import TaskPrimitiveController, minimum_energy_primitives
 from ..plants import Chain
 from ..sim import Task, simulate_batch, stack_tasks
 from .base import Check, Experiment, ExperimentConfig, Result, Table, invariant, register, seed
@@ -51,57 +44,6 @@ SEED_CLAIM = (
     "tangential velocity profile is single peaked and displays a strong symmetry. These "
     "similarities, achieved with the minimum energy and the minimum jerk paradigm, ..."
 )
-
-
-class TaskPrimitiveState(eqx.Module):
-    """The output state z0 at t = 0 and the target y_f the combinators reach."""
-
-    z0: Array
-    target: Array
-
-
-class TaskPrimitiveController(AbstractController):
-    """Task-oriented motion primitives, Nori-Frezza eqs. (36) and (41).
-
-    z = output_state(model, x) = [y, J qd] and v = sum_k lambda_k(y_f) phi^k(z0, z, t)
-    from `primitives` (a `PrimitiveSet` on the linearized output system y'' = v,
-    whose combinators target the task output y_f), then u = alpha(x) v + beta(x)
-    (eq. (34)) from the controller's `model`. The target is the task's first
-    segment (target jumps are not followed: the primitives are planned once from
-    z0 at t = 0).
-    """
-
-    model: Chain
-    primitives: PrimitiveSet
-
-    def init(self, x0: Array, task: Task) -> TaskPrimitiveState:
-        if task.space != "output" or task.dim != self.model.ny:
-            raise ValueError(
-                f"TaskPrimitiveController needs an output-space task of dimension "
-                f"{self.model.ny} for {self.model.name}, got a {task.space} task of "
-                f"dimension {task.dim}"
-            )
-        return TaskPrimitiveState(output_state(self.model, x0), task.targets[0])
-
-    def step(
-        self, state: TaskPrimitiveState, x: Array, t: Array
-    ) -> tuple[Array, TaskPrimitiveState]:
-        z = output_state(self.model, x)
-        v = self.primitives.control(state.z0, z, t, state.target)
-        alpha, beta = io_linearization(self.model, x)
-        return alpha @ v + beta, state
-
-
-def minimum_energy_primitives(T) -> PrimitiveSet:
-    """Section 8's minimum-energy primitives: Q = 0, R = I on the planar double
-    integrator y'' = v (n = 4), with Table 4's three convergence points (1, 0),
-    (0, 1), (1, 1) at rest, combinators of eq. (42) on the position and Table 4's
-    gain G: the same construction as `table4_primitives`, with the minimum-energy
-    problem in place of minimum jerk."""
-    problem = minimum_energy(*integrator_chain(2, 2), T)
-    return PrimitiveSet(
-        problem, TABLE4_CONVERGENCE_POINTS, output_matrix=jnp.eye(2, 4), feedback=TABLE4_GAIN
-    )
 
 
 @dataclass(frozen=True)
