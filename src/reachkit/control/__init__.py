@@ -14,6 +14,7 @@ from .lq import minimum_energy as minimum_energy
 from .minimum_jerk import minimum_jerk as minimum_jerk
 from .open_loop import ConstantControl as ConstantControl
 from .operational import ComputedTorque as ComputedTorque
+from .parameter_invariant import ParameterInvariantPrimitives as ParameterInvariantPrimitives
 from .pd import JointPD as JointPD
 from .primitives import PrimitiveSet as PrimitiveSet
 from .task_primitives import TaskPrimitiveController as TaskPrimitiveController

@@ -11,7 +11,7 @@ from .linear import LinearPlant
 TLP_DENSITY = 1.0 / (np.pi * 0.05**2)  # 127.32 kg/m^3
 
 
-def nori_frezza_arm() -> Chain:
+def nori_frezza_arm(length_scale=1.0, mass_scale=1.0) -> Chain:
     """The 2-link planar human arm of Nori-Frezza Table 1 (Mussa-Ivaldi & Bizzi 2000).
 
     Upper arm: 1.93 kg, centre of mass 0.165 m from the shoulder, inertia
@@ -29,14 +29,37 @@ def nori_frezza_arm() -> Chain:
     Table 1 wins. Table 3 measures the angles from the y axis (h = [l1 sin q1 +
     l2 sin(q1 + q2), l1 cos q1 + l2 cos(q1 + q2)]): the same arm with x and y
     exchanged.
+
+    Growth (section 5.3): `length_scale` and `mass_scale` (a scalar or one value per
+    link, default 1) scale each link as a geometrically similar body: its length and
+    centre-of-mass distance by the length scale, its mass by the mass scale, and its
+    inertia about the centre of mass by mass scale * length scale^2. The joint axes
+    do not change, as the seed assumes for a growing individual.
     """
+    lengths = _link_scales("length_scale", length_scale)
+    masses = _link_scales("mass_scale", mass_scale)
+    grown = np.any(lengths != 1) or np.any(masses != 1)
+    # One name for every grown arm, so that they share compiled code and stack (vmap).
+    name = "nori_frezza_arm (grown)" if grown else "nori_frezza_arm"
     return planar_chain(
-        lengths=[0.33, 0.34],
-        masses=[1.93, 1.52],
-        coms=[0.165, 0.19],
-        inertias=[0.0141, 0.0188],
-        name="nori_frezza_arm",
+        lengths=lengths * np.array([0.33, 0.34]),
+        masses=masses * np.array([1.93, 1.52]),
+        coms=lengths * np.array([0.165, 0.19]),
+        inertias=masses * lengths**2 * np.array([0.0141, 0.0188]),
+        name=name,
     )
+
+
+def _link_scales(name: str, value) -> np.ndarray:
+    """A growth scale of `nori_frezza_arm` as one positive value per link, (2,)."""
+    scales = np.asarray(value, dtype=float)
+    if scales.ndim == 0:
+        scales = np.full(2, scales)
+    if scales.shape != (2,) or not np.all(np.isfinite(scales)) or not np.all(scales > 0):
+        raise ValueError(
+            f"{name} must be a positive number or one positive number per link (2,), got {value!r}"
+        )
+    return scales
 
 
 def planar_family(n: int) -> Chain:
