@@ -6,6 +6,7 @@
 
 from . import demo_reach as demo_reach
 from . import nf_fig2 as nf_fig2
+from . import nf_fig3 as nf_fig3
 from . import nf_fig4_table5 as nf_fig4_table5
 from . import nf_growth as nf_growth
 from .base import KINDS as KINDS
