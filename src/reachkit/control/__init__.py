@@ -18,4 +18,5 @@ from .parameter_invariant import ParameterInvariantPrimitives as ParameterInvari
 from .pd import JointPD as JointPD
 from .primitives import PrimitiveSet as PrimitiveSet
 from .task_primitives import TaskPrimitiveController as TaskPrimitiveController
+from .time_scaling import TimeScaledController as TimeScaledController
 from .time_scaling import TimeScaledPrimitives as TimeScaledPrimitives

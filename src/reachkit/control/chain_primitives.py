@@ -43,6 +43,33 @@ def basis_convergence_points(n: int) -> Array:
     return jnp.vstack([jnp.eye(n), jnp.zeros((1, n))])
 
 
+def joint_final_state(nq: int, target: Array) -> Array:
+    """x_f (2 nq,) from a joint-space target x_f (2 nq,) or q_f (nq,) (then qd_f = 0)."""
+    target = jnp.asarray(target, jnp.float64)
+    if target.shape == (nq,):
+        return jnp.concatenate([target, jnp.zeros(nq)])
+    check_shape("target", target, (2 * nq,))
+    return target
+
+
+def check_joint_task(
+    controller: str, nq: int, task: Task, movement_time: Array, hint: str = ""
+) -> None:
+    """Raise ValueError unless `task` is a joint-space task with target x_f (2 nq,) or
+    q_f (nq,) whose duration equals `movement_time` (when both are concrete); `hint`
+    ends the duration message."""
+    if task.space != "joint" or task.dim not in (nq, 2 * nq):
+        raise ValueError(
+            f"{controller} needs a joint-space task with target x_f ({2 * nq},) or "
+            f"q_f ({nq},), got a {task.space} task of dimension {task.dim}"
+        )
+    if is_concrete(task.duration, movement_time) and not np.isclose(task.duration, movement_time):
+        raise ValueError(
+            f"the task's duration {float(task.duration)} s differs from the primitives' "
+            f"movement time {float(movement_time)} s{hint}"
+        )
+
+
 class ChainPrimitivesState(eqx.Module):
     """The state of `ChainPrimitives`: the initial state x0 (2 m,) the primitives
     are planned from, and the combinators lambda (n + 1,) of the target."""
@@ -125,12 +152,7 @@ class ChainPrimitives(AbstractController):
 
     def final_state(self, target: Array) -> Array:
         """x_f (2 m,) from a target x_f (2 m,) or q_f (m,) (then qd_f = 0)."""
-        target = jnp.asarray(target, jnp.float64)
-        m = self.model.nq
-        if target.shape == (m,):
-            return jnp.concatenate([target, jnp.zeros(m)])
-        check_shape("target", target, (2 * m,))
-        return target
+        return joint_final_state(self.model.nq, target)
 
     def combinators(self, target: Array) -> Array:
         """lambda (K,) with sum 1 and sum_k lambda_k x_f^k = x_f, eqs. (15), (19)."""
@@ -154,16 +176,7 @@ class ChainPrimitives(AbstractController):
 
     def init(self, x0: Array, task: Task) -> ChainPrimitivesState:
         m = self.model.nq
-        if task.space != "joint" or task.dim not in (m, 2 * m):
-            raise ValueError(
-                f"ChainPrimitives needs a joint-space task with target x_f ({2 * m},) or "
-                f"q_f ({m},), got a {task.space} task of dimension {task.dim}"
-            )
-        if is_concrete(task.duration, self.T) and not np.isclose(task.duration, self.T):
-            raise ValueError(
-                f"the task's duration {float(task.duration)} s differs from the "
-                f"primitives' movement time T = {float(self.T)} s"
-            )
+        check_joint_task("ChainPrimitives", m, task, self.T)
         x0 = jnp.asarray(x0, jnp.float64)
         check_shape("x0", x0, (2 * m,))
         return ChainPrimitivesState(x0, self.combinators(task.targets[0]))

@@ -42,8 +42,41 @@ sum_k lambda_k Phi^k; Appendix D's "adding one primitive so as to force the sum 
 combinators to be one" is the zero primitive Phi^0 = C qd + N with weight
 1 - sum_k lambda_k, which `chain_primitives` / `chain_combinators` expose.
 
-Only the feedforward primitives (eq. (23)) are time-scaled here: the state z is
-accepted for the signature of eq. (63) but unused (no feedback term G(z - z_d)).
+Feedback on the nominal trajectory (eqs. (24)-(26), our extension: Appendix D
+time-scales the feedforward primitives only). Write D_a z = [q, qd / a] and let
+zeta(s; z0, zf), z_d(s; z0, zf) be the unscaled primitive and its nominal state on
+[0, T] (`problem.gains`, `problem.state_gains`). Appendix D's phi^k is
+alpha_k^2 zeta(s; D_k z0, D_k zf^k), so we take, with a gain G(s) (m, n) on [0, T],
+
+    phi^k(z0, z, s) = alpha_k^2 [zeta(s; D_k z0, D_k zf^k)
+                                 + G(s) (D_k z - z_d(s; D_k z0, D_k zf^k))]
+                    = zeta^k(z0, s) + [alpha_k^2 G_q(s), alpha_k G_qd(s)] (z - z_d^k(z0, s)),
+    z_d^k(z0, s) = D_k^-1 z_d(s; D_k z0, D_k zf^k),
+
+z_d^k being the state phi^k(alpha_k t) alone drives z0 to by t = s / alpha_k: position
+q_d(s), velocity alpha_k qd_d(s). phi^k(alpha_k t) alone still reaches zf^k in
+T / alpha_k (in w(s) = D_k z(s / alpha_k) it is the unscaled primitive). The sum (63)
+is linear in the boundary states, and the rows of Appendix D's matrix equation give
+sum_k lambda_k alpha_k^2 D_k z = alpha^2 D_alpha z (first two rows; for z and z0) and
+sum_k lambda_k alpha_k^2 D_k zf^k = alpha^2 D_alpha zf (last two rows), so
+
+    sum_k lambda_k phi^k(z0, z, alpha t)
+        = alpha^2 [zeta(a t; D_a z0, D_a zf) + G(a t) (D_a z - z_d(a t; D_a z0, D_a zf))]
+        = v of (62) + [alpha^2 G_q(alpha t), alpha G_qd(alpha t)] (z - z_d(t)),
+
+(a = alpha) with the scaled combined nominal z_d(t) = D_a^-1 z_d(a t; D_a z0, D_a zf):
+position q_d(alpha t), velocity alpha qd_d(alpha t), the state (62) drives z0 to by t.
+The primitives' nominals combine to it with the weights of the matrix equation, not
+with the lambda_k (which do not sum to one):
+
+    sum_k lambda_k alpha_k^2 q_d^k(alpha t) = alpha^2 q_d(t),
+    sum_k lambda_k alpha_k qd_d^k(alpha t) = alpha qd_d(t).
+
+On the double integrator the closed loop is then the unscaled one in normalized time
+s = alpha t: w(s) = D_alpha z(s / alpha) obeys the alpha = 1 closed loop from D_alpha z0.
+
+`TimeScaledController` runs (63) on a chain through eq. (28), u = M(q) v + C qd + N
+(Prop. 6, eq. (30)), for a joint-space reach in T / alpha.
 """
 
 from __future__ import annotations
@@ -53,9 +86,14 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
-from .._validate import check_finite, check_shape, is_concrete
+from .._validate import check_finite, check_positive, check_shape, is_concrete
 from ..plants.chain import Chain
+from ..task import Task
+from ._controller import AbstractController
+from .chain_primitives import ChainPrimitivesState, check_joint_task, joint_final_state
+from .feedback_linearization import state_linearizing_torque
 from .lq import AbstractFixedFinalState, integrator_chain
+from .primitives import ConstantGain, TerminalGain
 
 
 def seed_time_scales(n: int) -> Array:
@@ -133,6 +171,17 @@ def _scale_columns(H: Array, scale: Array, nq: int) -> Array:
     return jnp.concatenate([scale**2 * H[:, :nq], scale * H[:, nq:]], axis=1)
 
 
+def normalize_state(z: Array, scale: Array, nq: int) -> Array:
+    """D_a z = [q, qd / a] (..., 2 nq): the state in the normalized time s = a t, in
+    which a movement run a times faster (q_a(t) = q(a t)) is the unscaled one."""
+    return jnp.concatenate([z[..., :nq], z[..., nq:] / scale], axis=-1)
+
+
+def denormalize_state(w: Array, scale: Array, nq: int) -> Array:
+    """D_a^-1 w = [q, a qd] (..., 2 nq), the inverse of `normalize_state`."""
+    return jnp.concatenate([w[..., :nq], scale * w[..., nq:]], axis=-1)
+
+
 class TimeScaledPrimitives(eqx.Module):
     """The n + 2 time-scaled primitives phi^k of Appendix D for the double integrator.
 
@@ -143,6 +192,11 @@ class TimeScaledPrimitives(eqx.Module):
         its gains H1, H2 of eq. (22) are those of the unscaled primitives on [0, T].
     scales: (n + 2,) alpha_k > 0; default `seed_time_scales(n)`.
     convergence_points: (n + 2, n) zf^k; default `seed_convergence_points(n)`.
+    feedback: the gain G(s) (m, n) on the normalized error (module docstring), an
+        array, `ConstantGain` or `TerminalGain` defined on the unscaled [0, T]; each
+        primitive applies it time-scaled, [alpha_k^2 G_q, alpha_k G_qd], and the
+        combination (63) as [alpha^2 G_q(alpha t), alpha G_qd(alpha t)]. None (the
+        default) for Appendix D's feedforward primitives, in which z is unused.
 
     Raises
     ------
@@ -153,9 +207,17 @@ class TimeScaledPrimitives(eqx.Module):
     problem: AbstractFixedFinalState
     scales: Array
     convergence_points: Array
+    feedback: ConstantGain | TerminalGain | None
     nq: int = eqx.field(static=True)
 
-    def __init__(self, problem: AbstractFixedFinalState, scales=None, convergence_points=None):
+    def __init__(
+        self,
+        problem: AbstractFixedFinalState,
+        scales=None,
+        convergence_points=None,
+        *,
+        feedback: Array | ConstantGain | TerminalGain | None = None,
+    ):
         n = problem.A.shape[0]
         if n % 2:
             raise ValueError(f"the double integrator has an even state dimension, got {n}")
@@ -176,15 +238,21 @@ class TimeScaledPrimitives(eqx.Module):
         check_finite("convergence_points", points)
         if is_concrete(scales, points):
             check_time_scaled_choice(scales, points)
+        if feedback is not None and not isinstance(feedback, ConstantGain | TerminalGain):
+            feedback = ConstantGain(jnp.asarray(feedback, jnp.float64))
+        if feedback is not None:
+            check_shape("feedback gain G", feedback(jnp.zeros(())), (nq, n))
         self.problem, self.scales, self.convergence_points, self.nq = problem, scales, points, nq
+        self.feedback = feedback
 
     @property
     def T(self) -> Array:
         """The unscaled movement time T; the scaled movement lasts T / alpha."""
         return self.problem.T
 
-    def primitives(self, z0: Array, z: Array, t: Array) -> Array:
-        """phi^k(z0, z, t) (K, nq) of Appendix D (z unused: feedforward primitives)."""
+    def feedforward(self, z0: Array, t: Array) -> Array:
+        """zeta^k(z0, t) = [a_k^2 H1_q(t), a_k H1_qd(t)] z0 + [a_k^2 H2_q(t), a_k H2_qd(t)] zf^k
+        (K, nq), Appendix D's primitives."""
         H1, H2 = self.problem.gains(t)
         first = jnp.stack([_scale_columns(H1, a, self.nq) @ z0 for a in self.scales])
         second = jnp.stack(
@@ -195,6 +263,26 @@ class TimeScaledPrimitives(eqx.Module):
         )
         return first + second
 
+    def nominal(self, z0: Array, t: Array) -> Array:
+        """z_d^k(z0, t) = D_k^-1 z_d(t; D_k z0, D_k zf^k) (K, n): the state phi^k(alpha_k t')
+        alone drives z0 to by t' = t / alpha_k (position q_d(t), velocity alpha_k qd_d(t))."""
+        N1, N2 = self.problem.state_gains(t)
+        scales = self.scales[:, None]
+        starts = jnp.broadcast_to(z0, self.convergence_points.shape)
+        starts = normalize_state(starts, scales, self.nq)
+        goals = normalize_state(self.convergence_points, scales, self.nq)
+        return denormalize_state(starts @ N1.T + goals @ N2.T, scales, self.nq)
+
+    def primitives(self, z0: Array, z: Array, t: Array) -> Array:
+        """phi^k(z0, z, t) = zeta^k(z0, t) + [a_k^2 G_q(t), a_k G_qd(t)] (z - z_d^k(z0, t))
+        (K, nq); Appendix D's feedforward zeta^k alone when `feedback` is None."""
+        zeta = self.feedforward(z0, t)
+        if self.feedback is None:
+            return zeta
+        G = self.feedback(t)
+        gains = jnp.stack([_scale_columns(G, a, self.nq) for a in self.scales])
+        return zeta + jnp.einsum("kmn,kn->km", gains, z - self.nominal(z0, t))
+
     def combinators(self, zf: Array, alpha: Array) -> Array:
         """lambda(zf, alpha) (K,) of Appendix D's matrix equation."""
         return time_scaled_combinators(zf, alpha, self.scales, self.convergence_points)
@@ -204,10 +292,35 @@ class TimeScaledPrimitives(eqx.Module):
         reaches zf at t = T / alpha."""
         return self.combinators(zf, alpha) @ self.primitives(z0, z, alpha * t)
 
+    def trajectory(self, z0: Array, t: Array, zf: Array, alpha: Array) -> Array:
+        """The scaled combined nominal z_d(t) (n,) from the primitives' nominals z_d^k(z0,
+        alpha t) with the matrix equation's weights: q_d = sum_k lambda_k a_k^2 q_d^k /
+        alpha^2, qd_d = sum_k lambda_k a_k qd_d^k / alpha (module docstring)."""
+        lam = self.combinators(zf, alpha)
+        nominal = self.nominal(z0, alpha * t)
+        q = (lam * self.scales**2) @ nominal[:, : self.nq] / alpha**2
+        qd = (lam * self.scales) @ nominal[:, self.nq :] / alpha
+        return jnp.concatenate([q, qd])
+
     def scaled_direct(self, z0: Array, zf: Array, t: Array, alpha: Array) -> Array:
         """Eq. (62): [a^2 H1_q(a t), a H1_qd(a t)] z0 + [a^2 H2_q(a t), a H2_qd(a t)] zf."""
         H1, H2 = self.problem.gains(alpha * t)
         return _scale_columns(H1, alpha, self.nq) @ z0 + _scale_columns(H2, alpha, self.nq) @ zf
+
+    def scaled_nominal(self, z0: Array, zf: Array, t: Array, alpha: Array) -> Array:
+        """The state (62) drives z0 to by t (n,), D_alpha^-1 z_d(alpha t; D_alpha z0,
+        D_alpha zf): position q_d(alpha t), velocity alpha qd_d(alpha t)."""
+        w = self.problem.nominal_state(
+            normalize_state(z0, alpha, self.nq), normalize_state(zf, alpha, self.nq), alpha * t
+        )
+        return denormalize_state(w, alpha, self.nq)
+
+    def scaled_feedback_gain(self, t: Array, alpha: Array) -> Array:
+        """[alpha^2 G_q(alpha t), alpha G_qd(alpha t)] (m, n): the gain (63) applies to
+        z - z_d(t) when `feedback` is given (zero otherwise)."""
+        if self.feedback is None:
+            return jnp.zeros((self.nq, 2 * self.nq))
+        return _scale_columns(self.feedback(alpha * t), alpha, self.nq)
 
     def chain_combinators(self, zf: Array, alpha: Array) -> Array:
         """[lambda_1 .. lambda_K, 1 - sum_k lambda_k] (K + 1,), weights that sum to one
@@ -231,11 +344,97 @@ class TimeScaledPrimitives(eqx.Module):
         return model.mass_matrix(q) @ self.control(x0, x, t, xf, alpha) + model.bias(q, qd)
 
 
+class TimeScaledController(AbstractController):
+    """u = M(q) v + C qd + N with v = sum_k lambda_k(x_f, alpha) phi^k(x0, x, alpha t):
+    the time-scaled primitives of Prop. 6 (eqs. (28), (30), (63)) on a chain.
+
+    Equivalently u = sum_k w_k Phi^k(x0, x, alpha t) over the K + 1 primitives of
+    Appendix D (`TimeScaledPrimitives.chain_primitives`), whose weights sum to one. The
+    primitives are fixed; only the combinators depend on the target and on alpha, and
+    the movement lasts T / alpha.
+
+    Parameters
+    ----------
+    model: the controller's `Chain` model (M, C, N of eq. (28)); the simulated plant
+        may differ from it.
+    primitives: the `TimeScaledPrimitives` (on the double integrator (29) with
+        nq = model.nq), with or without feedback.
+    alpha: the time scale, > 0 (scalar); it may be traced (jit, vmap over alpha).
+
+    Task: `Task.reach(target, T / alpha, space="joint")` with target x_f = [q_f, qd_f]
+    (2 m,) or q_f (m,), meaning x_f = [q_f, 0] (as for `ChainPrimitives`). Only the
+    first target segment is used; the task's duration must equal T / alpha when both
+    are concrete. Beyond T / alpha the primitives extrapolate and mean nothing.
+
+    Raises
+    ------
+    TypeError: a model that is not a Chain, primitives that are not
+        `TimeScaledPrimitives`.
+    ValueError: primitives for another number of joints, alpha not a finite positive
+        scalar.
+    """
+
+    model: Chain
+    primitives: TimeScaledPrimitives
+    alpha: Array
+
+    def __init__(self, model: Chain, primitives: TimeScaledPrimitives, alpha):
+        if not isinstance(model, Chain):
+            raise TypeError(f"model must be a reachkit Chain, got {type(model).__name__}")
+        if not isinstance(primitives, TimeScaledPrimitives):
+            raise TypeError(
+                f"primitives must be TimeScaledPrimitives, got {type(primitives).__name__}"
+            )
+        if primitives.nq != model.nq:
+            raise ValueError(
+                f"the primitives act on a double integrator with nq = {primitives.nq}, but "
+                f"{model.name} has m = {model.nq} joints"
+            )
+        alpha = jnp.asarray(alpha, jnp.float64)
+        check_shape("alpha (time scale)", alpha, ())
+        check_finite("alpha (time scale)", alpha)
+        check_positive("alpha (time scale)", alpha)
+        self.model, self.primitives, self.alpha = model, primitives, alpha
+
+    @property
+    def movement_time(self) -> Array:
+        """T / alpha (s), the duration of the time-scaled movement."""
+        return self.primitives.T / self.alpha
+
+    def final_state(self, target: Array) -> Array:
+        """x_f (2 m,) from a target x_f (2 m,) or q_f (m,) (then qd_f = 0)."""
+        return joint_final_state(self.model.nq, target)
+
+    def combinators(self, target: Array) -> Array:
+        """lambda(x_f, alpha) (n + 2,) of Appendix D's matrix equation."""
+        return self.primitives.combinators(self.final_state(target), self.alpha)
+
+    def control(self, x0: Array, x: Array, t: Array, target: Array) -> Array:
+        """u = M(q) v + C qd + N (m,) [N m], v = sum_k lambda_k phi^k(x0, x, alpha t)."""
+        v = self.combinators(target) @ self.primitives.primitives(x0, x, self.alpha * t)
+        return state_linearizing_torque(self.model, x, v)
+
+    def init(self, x0: Array, task: Task) -> ChainPrimitivesState:
+        m = self.model.nq
+        hint = ", T / alpha: reach with Task.reach(target, T / alpha, ...)"
+        check_joint_task("TimeScaledController", m, task, self.movement_time, hint)
+        x0 = jnp.asarray(x0, jnp.float64)
+        check_shape("x0", x0, (2 * m,))
+        return ChainPrimitivesState(x0, self.combinators(task.targets[0]))
+
+    def step(self, state: ChainPrimitivesState, x: Array, t: Array):
+        v = state.combinators @ self.primitives.primitives(state.x0, x, self.alpha * t)
+        return state_linearizing_torque(self.model, x, v), state
+
+
 __all__ = [
+    "TimeScaledController",
     "TimeScaledPrimitives",
     "check_time_scaled_choice",
     "time_scaled_combinator_matrix",
     "combinator_rhs",
+    "denormalize_state",
+    "normalize_state",
     "seed_convergence_points",
     "seed_time_scales",
     "time_scaled_combinators",
