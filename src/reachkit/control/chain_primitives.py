@@ -27,7 +27,7 @@ from .._validate import check_shape, is_concrete
 from ..plants.chain import Chain
 from ..task import Task
 from ._controller import AbstractController
-from .lq import AbstractFixedFinalState, integrator_chain, minimum_energy
+from .lq import AbstractFixedFinalState, double_integrator_problem
 from .primitives import ConstantGain, PrimitiveSet, TerminalGain
 
 
@@ -124,17 +124,7 @@ class ChainPrimitives(AbstractController):
         if not isinstance(model, Chain):
             raise TypeError(f"model must be a reachkit Chain, got {type(model).__name__}")
         m = model.nq
-        A, B = integrator_chain(2, m)
-        if problem is None:
-            if T is None:
-                raise ValueError("give the movement time T or a problem")
-            problem = minimum_energy(A, B, T)
-        check_shape("problem.A", problem.A, (2 * m, 2 * m))
-        check_shape("problem.B", problem.B, (2 * m, m))
-        if is_concrete(problem.A, problem.B) and not (
-            np.allclose(problem.A, A) and np.allclose(problem.B, B)
-        ):
-            raise ValueError("the problem must be posed on the double integrator (29)")
+        problem = double_integrator_problem(m, T, problem)
         if convergence_points is None:
             convergence_points = basis_convergence_points(2 * m)
         self.model = model

@@ -242,6 +242,31 @@ def integrator_chain(order: int, dim: int) -> tuple[Array, Array]:
     return A, B
 
 
+def double_integrator_problem(
+    dim: int, T=None, problem: AbstractFixedFinalState | None = None, *, name: str = "(29)"
+) -> AbstractFixedFinalState:
+    """`problem`, checked to be posed on the double integrator y'' = v in `dim`
+    coordinates (eq. `name`, e.g. (29) for joints, (35) for a task output), or
+    `minimum_energy` on it for movement time T when `problem` is None.
+
+    Raises ValueError when neither is given or the problem's (A, B) differ."""
+    A, B = integrator_chain(2, dim)
+    if problem is None:
+        if T is None:
+            raise ValueError("give the movement time T or a problem")
+        return minimum_energy(A, B, T)
+    check_shape("problem.A", problem.A, (2 * dim, 2 * dim))
+    check_shape("problem.B", problem.B, (2 * dim, dim))
+    if is_concrete(problem.A, problem.B) and not (
+        np.allclose(problem.A, A) and np.allclose(problem.B, B)
+    ):
+        raise ValueError(
+            f"the problem must be posed on the double integrator {name} y'' = v with "
+            f"state [y, y'] ({2 * dim},)"
+        )
+    return problem
+
+
 class MinimumJerk(AbstractFixedFinalState):
     """Minimum-jerk reaching for the double integrator y'' = v, eq. (40) and Table 4.
 

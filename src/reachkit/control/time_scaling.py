@@ -92,7 +92,7 @@ from ..task import Task
 from ._controller import AbstractController
 from .chain_primitives import ChainPrimitivesState, check_joint_task, joint_final_state
 from .feedback_linearization import state_linearizing_torque
-from .lq import AbstractFixedFinalState, integrator_chain
+from .lq import AbstractFixedFinalState, double_integrator_problem
 from .primitives import ConstantGain, TerminalGain
 
 
@@ -222,12 +222,7 @@ class TimeScaledPrimitives(eqx.Module):
         if n % 2:
             raise ValueError(f"the double integrator has an even state dimension, got {n}")
         nq = n // 2
-        A, B = integrator_chain(2, nq)
-        check_shape("problem.B", problem.B, (n, nq))
-        if is_concrete(problem.A, problem.B) and not (
-            np.allclose(problem.A, A) and np.allclose(problem.B, B)
-        ):
-            raise ValueError("the problem must be posed on the double integrator (29)")
+        problem = double_integrator_problem(nq, problem=problem)
         scales = seed_time_scales(n) if scales is None else jnp.asarray(scales, jnp.float64)
         points = (
             seed_convergence_points(n)
