@@ -9,6 +9,7 @@ from . import nf_fig2 as nf_fig2
 from . import nf_fig3 as nf_fig3
 from . import nf_fig4_table5 as nf_fig4_table5
 from . import nf_growth as nf_growth
+from . import nf_robustness as nf_robustness
 from . import nf_timescale as nf_timescale
 from .base import KINDS as KINDS
 from .base import Check as Check
