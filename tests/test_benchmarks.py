@@ -1,0 +1,124 @@
+"""Smoke tests of the primitives benchmark (benchmarks/primitives.py) at tiny sizes.
+
+No timing is asserted (the machines are noisy): the rows must be finite and
+positive, and the reaches they time must be correct ones: they end within 1 mm of
+their targets, and the plain NumPy + Pinocchio loop (the closed-form law
+v = a_d + G (z - z_d) on the Flash-Hogan quintic) lands where the library's
+batch of Table 4 primitives lands. The whole `measure` at tiny sizes compiles
+about twenty rollouts (minutes on a shared machine): it is marked slow; the reach
+row, the real check, runs by default.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import math
+
+import numpy as np
+import pytest
+from benchmarks import primitives
+
+from reachkit import plants
+
+ENDPOINT_TOLERANCE = 1e-3  # m, the reaching experiments' invariant
+
+
+@pytest.fixture(scope="module")
+def arm():
+    return plants.get("nori_frezza_arm")
+
+
+@pytest.fixture(scope="module")
+def rows():
+    return primitives.measure(batches=(1, 3), steps=2, reaches=6, chunk=3, reference_reaches=2)
+
+
+def _timings(row) -> dict[str, float]:
+    return {
+        f.name: getattr(row, f.name)
+        for f in dataclasses.fields(row)
+        if isinstance(getattr(row, f.name), float)
+    }
+
+
+@pytest.mark.slow
+def test_synthesis_rows_cover_the_four_problems(rows):
+    assert [r.problem for r in rows.synthesis] == list(
+        primitives.primitive_builders(plants.get("nori_frezza_arm"))
+    )
+    # Table 4's three points for the task sets, the 2 m + 1 = 5 basis points of (29).
+    assert [(r.K, r.n) for r in rows.synthesis] == [(3, 4), (3, 4), (3, 4), (5, 4)]
+    for r in rows.synthesis:
+        for name, value in _timings(r).items():
+            assert math.isfinite(value) and value > 0, (r.problem, name, value)
+
+
+@pytest.mark.slow
+def test_step_rows_cover_controllers_integrators_and_batches(rows):
+    combos = {(r.controller, r.integrator, r.batch) for r in rows.steps}
+    assert len(combos) == len(rows.steps) == 2 * 2 * 2
+    assert {r.integrator for r in rows.steps} == {"rk4", "semi_implicit"}
+    assert {r.batch for r in rows.steps} == {1, 3}
+    for r in rows.steps:
+        for name, value in _timings(r).items():
+            assert math.isfinite(value) and value > 0, (r, name)
+
+
+def _check_reach_row(r, reaches: int, chunks: int, reference_reaches: int) -> None:
+    assert (r.reaches, r.chunks, r.finite, r.reference_reaches) == (
+        reaches,
+        chunks,
+        reaches,
+        reference_reaches,
+    )
+    for name in ("wall", "steady_rate", "reference_per_reach"):
+        value = getattr(r, name)
+        assert math.isfinite(value) and value > 0, (name, value)
+    # Targets lie 5-15 cm from the start: within 1 mm means the reach happened.
+    assert 0 < r.median_error <= r.max_error < ENDPOINT_TOLERANCE
+    # The closed-form NumPy + Pinocchio loop and the library's primitives agree.
+    assert r.reference_gap < 1e-9
+
+
+def test_reaches_end_on_target_and_match_the_reference_loop(arm):
+    row = primitives.reach_row(arm, reaches=4, chunk=2, reference_reaches=2)
+    _check_reach_row(row, 4, 2, 2)
+
+
+@pytest.mark.slow
+def test_measure_reach_row(rows):
+    _check_reach_row(rows.reaches, 6, 2, 2)
+
+
+def test_random_targets_lie_on_the_stated_radii(arm):
+    start = np.array([-0.007, 0.474])
+    targets = primitives.random_targets(start, 1000, seed=3)
+    radius = np.linalg.norm(targets - start, axis=-1)
+    assert radius.min() >= primitives.RADII[0] and radius.max() <= primitives.RADII[1]
+    assert np.all(np.linalg.norm(targets, axis=-1) < arm.output_reach())
+    np.testing.assert_array_equal(targets, primitives.random_targets(start, 1000, seed=3))
+
+
+def test_sizes_are_validated(arm):
+    with pytest.raises(ValueError, match="count"):
+        primitives.random_targets(np.zeros(2), 0)
+    with pytest.raises(ValueError, match="multiple of chunk"):
+        primitives.reach_row(arm, reaches=10, chunk=3, reference_reaches=1)
+    with pytest.raises(ValueError, match="reference_reaches"):
+        primitives.reach_row(arm, reaches=4, chunk=2, reference_reaches=3)
+    with pytest.raises(ValueError, match="batches"):
+        primitives.step_rows(arm, (0,))
+
+
+@pytest.mark.slow
+def test_report_prints_the_three_tables(rows):
+    from benchmarks.__main__ import report_primitives
+    from rich.console import Console
+
+    console = Console(file=io.StringIO(), width=200)
+    report_primitives(rows, console)
+    text = console.file.getvalue()
+    for title in ("synthesis and evaluation", "Primitive control step", "6 reaches"):
+        assert title in text
+    assert "nan" not in text.lower()
