@@ -19,6 +19,7 @@ from reachkit.control.chain_primitives import (
 from reachkit.control.feedback_linearization import state_linearizing_torque
 from reachkit.sim import simulate
 from reachkit.task import Task
+from rollouts import stage_rk4
 
 T = 1.0
 STEPS = 200  # dt = T / 200
@@ -41,18 +42,10 @@ def _rollout(pair, x0, weights, disturbance):
     state = ChainPrimitivesState(x0, weights)
     dt = T / STEPS
 
-    def f(x, t):
-        return plant.dynamics(x, controller.step(state, x, t)[0] + disturbance)
+    def law(x, t):
+        return controller.step(state, x, t)[0] + disturbance
 
-    def step(x, k):
-        t = k * dt
-        k1 = f(x, t)
-        k2 = f(x + 0.5 * dt * k1, t + 0.5 * dt)
-        k3 = f(x + 0.5 * dt * k2, t + 0.5 * dt)
-        k4 = f(x + dt * k3, t + dt)
-        return x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4), None
-
-    return jax.lax.scan(step, x0, jnp.arange(STEPS))[0]
+    return stage_rk4(plant, law, x0, dt, STEPS)
 
 
 @pytest.fixture(scope="module")

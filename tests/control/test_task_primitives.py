@@ -36,6 +36,7 @@ from reachkit.control.task_primitives import (
 )
 from reachkit.sim import simulate
 from reachkit.task import Task
+from rollouts import stage_rk4
 
 T = 0.5
 STEPS = 250  # dt = 2 ms
@@ -58,18 +59,7 @@ def _rollout(pair, x0, state, steps):
     controller, plant = pair
     dt = T / steps
 
-    def f(x, t):
-        return plant.dynamics(x, controller.step(state, x, t)[0])
-
-    def step(x, k):
-        t = k * dt
-        k1 = f(x, t)
-        k2 = f(x + 0.5 * dt * k1, t + 0.5 * dt)
-        k3 = f(x + 0.5 * dt * k2, t + 0.5 * dt)
-        k4 = f(x + dt * k3, t + dt)
-        return x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4), None
-
-    return jax.lax.scan(step, x0, jnp.arange(steps))[0]
+    return stage_rk4(plant, lambda x, t: controller.step(state, x, t)[0], x0, dt, steps)
 
 
 def _reach(pair, x0, z_f, steps):

@@ -27,6 +27,7 @@ from reachkit.control.time_scaling import (
     time_scaled_combinators,
 )
 from reachkit.task import Task
+from rollouts import stage_rk4
 
 T = 1.0
 NQ = 2
@@ -203,19 +204,9 @@ def _rollout(pair, x0, xf, alpha):
     state = controller.init(x0, Task.reach(xf, controller.movement_time, space="joint"))
     dt = controller.movement_time / STEPS
 
-    def f(x, t):
-        return plant.dynamics(x, controller.step(state, x, t)[0])
-
-    def step(x, k):
-        t = k * dt
-        k1 = f(x, t)
-        k2 = f(x + 0.5 * dt * k1, t + 0.5 * dt)
-        k3 = f(x + 0.5 * dt * k2, t + 0.5 * dt)
-        k4 = f(x + dt * k3, t + dt)
-        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        return x, x
-
-    return jnp.concatenate([x0[None], jax.lax.scan(step, x0, jnp.arange(STEPS))[1]])
+    return stage_rk4(
+        plant, lambda x, t: controller.step(state, x, t)[0], x0, dt, STEPS, record=True
+    )
 
 
 def _unscaled_rollout(pair, x0, xf):
@@ -225,19 +216,9 @@ def _unscaled_rollout(pair, x0, xf):
     state = controller.init(x0, Task.reach(xf, T, space="joint"))
     dt = T / STEPS
 
-    def f(x, t):
-        return plant.dynamics(x, controller.step(state, x, t)[0])
-
-    def step(x, k):
-        t = k * dt
-        k1 = f(x, t)
-        k2 = f(x + 0.5 * dt * k1, t + 0.5 * dt)
-        k3 = f(x + 0.5 * dt * k2, t + 0.5 * dt)
-        k4 = f(x + dt * k3, t + dt)
-        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        return x, x
-
-    return jnp.concatenate([x0[None], jax.lax.scan(step, x0, jnp.arange(STEPS))[1]])
+    return stage_rk4(
+        plant, lambda x, t: controller.step(state, x, t)[0], x0, dt, STEPS, record=True
+    )
 
 
 @pytest.mark.parametrize(
