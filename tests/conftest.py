@@ -119,3 +119,13 @@ def random_chain():
 def close():
     """`close(name, actual, expected, *, rtol=1e-9)`: relative closeness, naming the quantity."""
     return assert_close
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _release_compiled_code():
+    """Drop JAX's compiled executables after each test module. Without it a whole run
+    of the suite crashed XLA's compiler with a segmentation fault, twice at the same
+    test, 6.5 minutes in; with it the run passes. (Our guess at the cause: the memory
+    mappings that every live executable holds, against vm.max_map_count = 65530.)"""
+    yield
+    jax.clear_caches()

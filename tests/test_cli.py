@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from reachkit import plants
+from reachkit import experiments, plants
 from reachkit.cli import app, default_q0
+from reachkit.experiments import base as experiments_base
 
 runner = CliRunner(env={"COLUMNS": "200"})
 
@@ -43,10 +44,38 @@ def test_run_demo_writes_checks_and_figures(tmp_path):
     assert "reaches per target" in result.output and "all invariants passed" in result.output
 
 
-def test_reproduce_runs_every_experiment(tmp_path):
+EXPERIMENTS = {
+    "demo-nf-circle",
+    "nf-fig2",
+    "nf-fig3",
+    "nf-fig4-table5",
+    "nf-growth",
+    "nf-robustness",
+    "nf-timescale",
+}
+
+
+def test_every_experiment_is_registered_for_reproduce():
+    assert set(experiments.ids()) == EXPERIMENTS
+
+
+def test_reproduce_runs_every_registered_experiment(tmp_path, monkeypatch):
+    # Each experiment's own test runs it; here two cheap ones stand for the registry.
+    registry = experiments_base._REGISTRY
+    kept = {i: registry[i] for i in ("demo-nf-circle", "nf-fig4-table5")}
+    monkeypatch.setattr(experiments_base, "_REGISTRY", kept)
     result = invoke("reproduce", "--quick", "--out", str(tmp_path))
     assert result.exit_code == 0, result.output
-    assert "Summary" in result.output and (tmp_path / "demo-nf-circle" / "checks.json").exists()
+    assert "Summary" in result.output and "all invariants passed" in result.output
+    for experiment_id in kept:
+        assert (tmp_path / experiment_id / "checks.json").exists()
+
+
+@pytest.mark.slow
+def test_reproduce_runs_all_experiments(tmp_path):
+    result = invoke("reproduce", "--quick", "--out", str(tmp_path))
+    assert result.exit_code == 0, result.output
+    assert all((tmp_path / i / "checks.json").exists() for i in EXPERIMENTS)
 
 
 def test_run_unknown_experiment_exits_cleanly():

@@ -21,7 +21,13 @@ from ..control import ComputedTorque
 from ..plants import Chain
 from ..sim import Task, Trajectory, simulate_batch, stack_tasks
 from .base import Check, Experiment, ExperimentConfig, Result, Table, invariant, register
-from .reach_checks import endpoint_check, reach_metrics, single_peak_check, straightness_check
+from .reach_checks import (
+    endpoint_check,
+    finite_check,
+    reach_metrics,
+    single_peak_check,
+    straightness_check,
+)
 
 CONDITION_LIMIT = 10.0  # largest hand-Jacobian condition number along the paths
 
@@ -93,13 +99,7 @@ class DemoReach(Experiment):
             endpoint_check("endpoint error [mm]", result["endpoint_error"]),
             straightness_check("straightness [%]", result["straightness"]),
             single_peak_check("single-peaked speed", result["peak_count"]),
-            invariant(
-                "finite states",
-                "every state of every rollout is finite",
-                f"{int(finite.sum())}/{finite.size} finite",
-                None,
-                bool(finite.all()),
-            ),
+            finite_check(finite),
             invariant(
                 "Jacobian condition",
                 f"hand Jacobian's condition number < {CONDITION_LIMIT:g} along the paths",

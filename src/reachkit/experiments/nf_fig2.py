@@ -30,6 +30,7 @@ from .demo_reach import _trajectory_arrays, angle_deg
 from .reach_checks import (
     STRAIGHTNESS_TOLERANCE,
     endpoint_check,
+    finite_check,
     reach_metrics,
     single_peak_check,
     straightness_check,
@@ -145,13 +146,7 @@ class NFFig2(Experiment):
                 f"0.5 +- {SYMMETRY_TOLERANCE:g}",
                 abs(worst - 0.5) <= SYMMETRY_TOLERANCE,
             ),
-            invariant(
-                "finite states",
-                "every state of every rollout of both families is finite",
-                f"{int(finite.sum())}/{finite.size} finite",
-                None,
-                bool(finite.all()),
-            ),
+            finite_check(finite, "every state of every rollout of both families is finite"),
         ]
         energy_straight = 100 * result["minimum_energy/straightness"].max()
         energy_peaks = result["minimum_energy/peak_count"]

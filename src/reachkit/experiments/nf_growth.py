@@ -29,6 +29,7 @@ from ..control.parameter_invariant import (
 from ..plants import Chain
 from ..sim import Task, simulate_batch, stack_tasks
 from .base import Check, Experiment, ExperimentConfig, Result, Table, invariant, register, seed
+from .reach_checks import finite_check
 
 PROP7_CLAIM = (
     "Prop. 7 and Note 8: parametric changes are accommodated by simply modifying the "
@@ -210,13 +211,7 @@ class NFGrowth(Experiment):
                 TRAJECTORY_TOLERANCE,
                 reach <= TRAJECTORY_TOLERANCE,
             ),
-            invariant(
-                "finite states",
-                "every rollout of every member is finite",
-                f"{int(finite.sum())}/{finite.size} members",
-                None,
-                bool(finite.all()),
-            ),
+            finite_check(finite, "every rollout of every member is finite"),
             seed(
                 "same trajectories, only mu recomputed",
                 PROP7_CLAIM,

@@ -37,7 +37,7 @@ from ..control.task_primitives import TaskPrimitiveController
 from ..plants import Chain
 from ..sim import ForcePulse, Task, Trajectory, simulate_batch, stack_tasks
 from .base import Check, Experiment, ExperimentConfig, Result, Table, invariant, register, seed
-from .reach_checks import ENDPOINT_TOLERANCE
+from .reach_checks import ENDPOINT_TOLERANCE, finite_check
 
 VARIANTS = ("feedforward", "constant_gain", "terminal_gain")
 VARIANT_LABELS = {
@@ -469,13 +469,7 @@ class NFRobustness(Experiment):
                 "where G(t) is weakest (the double integrator's poles at 1); TerminalGain "
                 "holds its largest G over the last 0.01 T, stable for dt < 0.005 T",
             ),
-            invariant(
-                "finite states",
-                "every state of every rollout is finite",
-                f"{int(finite.sum())}/{finite.size} finite",
-                None,
-                bool(finite.all()),
-            ),
+            finite_check(finite),
         ]
         checks += self._seed_checks(mean, worst, result)
         return checks

@@ -32,6 +32,7 @@ from ..control.time_scaling import (
 from ..plants import Chain
 from ..sim import Task, simulate_batch, stack_tasks
 from .base import Check, Experiment, ExperimentConfig, Result, Table, invariant, register, seed
+from .reach_checks import finite_check
 
 FAMILIES = ("minimum_energy", "minimum_jerk")
 FAMILY_LABELS = {"minimum_energy": "minimum energy", "minimum_jerk": "minimum jerk"}
@@ -312,13 +313,7 @@ class NFTimescale(Experiment):
                 0.0,
                 shared and difference == 0.0,
             ),
-            invariant(
-                "finite states",
-                "every state of every rollout is finite",
-                f"{int(finite.sum())}/{finite.size} finite",
-                None,
-                bool(finite.all()),
-            ),
+            finite_check(finite),
         ]
         normalized = max(result[f"{f}/normalized_deviation"].max() for f in families)
         spread = np.ptp(result[f"{key}/lambdas"][:, 0], axis=0).max()

@@ -12,6 +12,15 @@ ENDPOINT_TOLERANCE = 1e-3  # m
 STRAIGHTNESS_TOLERANCE = 0.01  # max deviation / straight-segment length
 
 
+def finite_check(
+    finite: np.ndarray, claim: str = "every state of every rollout is finite"
+) -> Check:
+    """Every flag of `finite` (per rollout or per step, `Trajectory.finite`) is True."""
+    finite = np.asarray(finite, dtype=bool)
+    measured = f"{int(finite.sum())}/{finite.size} finite"
+    return invariant("finite states", claim, measured, None, bool(finite.all()))
+
+
 def endpoint_check(name: str, errors: np.ndarray) -> Check:
     """The largest endpoint error [m] of a batch of reaches is below 1 mm."""
     error_mm = 1e3 * float(np.max(errors))
