@@ -80,13 +80,14 @@ def _affine_matrix(points: Array) -> Array:
 
 
 def _check_convergence_points(task_points: np.ndarray) -> None:
-    """Prop. 1's lower bound K >= p + 1 and Prop. 5's condition (17), else ValueError."""
+    """K >= p + 1 points satisfying Prop. 5's condition (17), else ValueError."""
     K, p = task_points.shape
     if K < p + 1:
         raise ValueError(
             f"{K} convergence points cannot reach a {p}-dimensional space: the combinator "
             f"system (15) [zf^1 ... zf^K; 1 ... 1] lambda = [zf; 1] is rank-deficient "
-            f"(rank <= {K} < {p + 1} equations); Props. 1 and 5 need K >= n + 1 = {p + 1}"
+            f"(rank <= {K} < {p + 1} equations); with combinators that sum to one, Prop. 5 "
+            f"needs K >= n + 1 = {p + 1} (Props. 1 and 8 bound any solution below by n)"
         )
     rank = np.linalg.matrix_rank(np.asarray(_affine_matrix(jnp.asarray(task_points))))
     if rank < p + 1:
