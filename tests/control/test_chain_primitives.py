@@ -17,6 +17,10 @@ from reachkit.control.chain_primitives import (
     basis_convergence_points,
 )
 from reachkit.control.feedback_linearization import state_linearizing_torque
+from reachkit.control.lq import integrator_chain, minimum_energy
+from reachkit.control.primitives import table4_primitives
+from reachkit.control.task_primitives import TaskPrimitiveController
+from reachkit.control.time_scaling import TimeScaledController, TimeScaledPrimitives
 from reachkit.sim import simulate
 from reachkit.task import Task
 from rollouts import stage_rk4
@@ -170,3 +174,21 @@ def test_init_checks_task():
     np.testing.assert_allclose(state0.combinators, [0.3, 0.2, 0.1, 0.0, 0.4], atol=1e-12)
     with pytest.raises(TypeError):
         ChainPrimitives(plants.get("double_integrator", dim=2), T)
+
+
+def test_primitive_controllers_refuse_target_jumps():
+    # Primitives are planned once towards one target: a second segment would be ignored.
+    arm = plants.get("nori_frezza_arm")
+    x0 = jnp.array([0.3, 1.2, 0.0, 0.0])
+    joint_jumps = Task.jumps([[1.0, 0.6], [0.2, 1.0]], [0.0, 0.2], 0.5, space="joint")
+    hand_jumps = Task.jumps([[0.0, 0.5], [0.1, 0.45]], [0.0, 0.2], 0.5)
+    scaled = TimeScaledController(
+        arm, TimeScaledPrimitives(minimum_energy(*integrator_chain(2, 2), 0.5)), 1.0
+    )
+    for controller, task in [
+        (ChainPrimitives(arm, 0.5), joint_jumps),
+        (scaled, joint_jumps),
+        (TaskPrimitiveController(arm, table4_primitives(0.5)), hand_jumps),
+    ]:
+        with pytest.raises(ValueError, match="2 target segments"):
+            controller.init(x0, task)

@@ -52,22 +52,36 @@ def joint_final_state(nq: int, target: Array) -> Array:
     return target
 
 
-def check_joint_task(
-    controller: str, nq: int, task: Task, movement_time: Array, hint: str = ""
-) -> None:
-    """Raise ValueError unless `task` is a joint-space task with target x_f (2 nq,) or
-    q_f (nq,) whose duration equals `movement_time` (when both are concrete); `hint`
-    ends the duration message."""
-    if task.space != "joint" or task.dim not in (nq, 2 * nq):
+def check_planned_task(controller: str, task: Task, movement_time: Array, hint: str = "") -> None:
+    """Raise ValueError unless `task` has one target segment and a duration equal to
+    `movement_time` (when both are concrete); `hint` ends the duration message.
+
+    Motion primitives are planned once, from the initial state, towards one target:
+    a later segment (a target jump) would be ignored, so it is refused."""
+    segments = task.targets.shape[-2]
+    if segments != 1:
         raise ValueError(
-            f"{controller} needs a joint-space task with target x_f ({2 * nq},) or "
-            f"q_f ({nq},), got a {task.space} task of dimension {task.dim}"
+            f"{controller} plans its primitives once, towards one target: the task has "
+            f"{segments} target segments (jumps), give it a single-segment task "
+            "(Task.reach or Task.moving), or use ComputedTorque, which re-plans at jumps"
         )
     if is_concrete(task.duration, movement_time) and not np.isclose(task.duration, movement_time):
         raise ValueError(
             f"the task's duration {float(task.duration)} s differs from the primitives' "
             f"movement time {float(movement_time)} s{hint}"
         )
+
+
+def check_joint_task(
+    controller: str, nq: int, task: Task, movement_time: Array, hint: str = ""
+) -> None:
+    """`check_planned_task` for a joint-space task with target x_f (2 nq,) or q_f (nq,)."""
+    if task.space != "joint" or task.dim not in (nq, 2 * nq):
+        raise ValueError(
+            f"{controller} needs a joint-space task with target x_f ({2 * nq},) or "
+            f"q_f ({nq},), got a {task.space} task of dimension {task.dim}"
+        )
+    check_planned_task(controller, task, movement_time, hint)
 
 
 class ChainPrimitivesState(eqx.Module):
@@ -97,8 +111,8 @@ class ChainPrimitives(AbstractController):
 
     Task: `Task.reach(target, T, space="joint")` with target either the full
     final state x_f = [q_f, qd_f] (2 m,) or the final joint angles q_f (m,),
-    meaning x_f = [q_f, 0] (rest at the end). Only the first target segment is
-    used (no re-planning on jumps); the task's duration must equal the
+    meaning x_f = [q_f, 0] (rest at the end). Only single-segment tasks are
+    accepted (no re-planning on jumps); the task's duration must equal the
     primitives' T when both are concrete. The primitives are defined on
     [0, T]; beyond T they extrapolate the gains of eq. (22) and mean nothing.
 

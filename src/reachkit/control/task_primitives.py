@@ -37,7 +37,7 @@ from .._validate import check_finite, check_shape, is_concrete
 from ..plants.chain import Chain
 from ..task import Task
 from ._controller import AbstractController
-from .chain_primitives import ChainPrimitives, basis_convergence_points
+from .chain_primitives import ChainPrimitives, basis_convergence_points, check_planned_task
 from .convergence_points import optimal_convergence_points
 from .feedback_linearization import SecondaryTask, _check_chain, io_linearization, output_state
 from .lq import AbstractFixedFinalState, double_integrator_problem, integrator_chain, minimum_energy
@@ -226,9 +226,9 @@ class TaskPrimitiveController(AbstractController):
     set's output matrix: the full z_f for `task_primitive_set` (2p + 1 points),
     the position y_f for Table 4's three points (which end at rest: a nonzero
     target velocity is refused), the projection onto the hull for
-    `affine_hull_primitive_set`. Only the task's first segment is used (target
-    jumps are not followed: the primitives are planned once from z0 at t = 0);
-    the task's duration must equal the primitives' T when both are concrete.
+    `affine_hull_primitive_set`. The task must have one segment (the primitives
+    are planned once from z0 at t = 0: target jumps are refused) and, when both
+    are concrete, a duration equal to the primitives' T.
 
     Redundant chains (p < m, Note 10): `null_damping` kn [1/s] damps the joint
     velocity in the null space of J, or `secondary` (q -> y_hat (m - p,)) is
@@ -268,11 +268,7 @@ class TaskPrimitiveController(AbstractController):
                 f"{p} for {self.model.name}, got a {task.space} task of "
                 f"dimension {task.dim}"
             )
-        if is_concrete(task.duration, self.T) and not np.isclose(task.duration, self.T):
-            raise ValueError(
-                f"the task's duration {float(task.duration)} s differs from the "
-                f"primitives' movement time T = {float(self.T)} s"
-            )
+        check_planned_task("TaskPrimitiveController", task, self.T)
         C = self.primitives.output_matrix
         if is_concrete(task.velocities, C):
             blind = np.allclose(np.asarray(C)[:, p:], 0.0)

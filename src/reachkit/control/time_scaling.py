@@ -357,9 +357,10 @@ class TimeScaledController(AbstractController):
     alpha: the time scale, > 0 (scalar); it may be traced (jit, vmap over alpha).
 
     Task: `Task.reach(target, T / alpha, space="joint")` with target x_f = [q_f, qd_f]
-    (2 m,) or q_f (m,), meaning x_f = [q_f, 0] (as for `ChainPrimitives`). Only the
-    first target segment is used; the task's duration must equal T / alpha when both
-    are concrete. Beyond T / alpha the primitives extrapolate and mean nothing.
+    (2 m,) or q_f (m,), meaning x_f = [q_f, 0] (as for `ChainPrimitives`). The task
+    must have one target segment (no re-planning on jumps); its duration must equal
+    T / alpha when both are concrete. Beyond T / alpha the primitives extrapolate and
+    mean nothing.
 
     Raises
     ------
