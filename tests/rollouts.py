@@ -1,5 +1,6 @@
-"""Continuous-time rollouts for tests: the control law evaluated at every RK4 stage
-(no zero-order hold), so that a reach's error is the integrator's, O(dt^4)."""
+"""Continuous-time rollouts for tests: RK4 of a vector field, the control law
+evaluated at every stage (no zero-order hold), so that a reach's error is the
+integrator's, O(dt^4)."""
 
 from __future__ import annotations
 
@@ -8,24 +9,23 @@ from collections.abc import Callable
 import jax
 import jax.numpy as jnp
 
+from reachkit.sim import rk4_step
 
-def stage_rk4(plant, control: Callable, x0, dt, steps: int, *, record: bool = False):
-    """RK4 of x' = plant.dynamics(x, control(x, t)) over `steps` steps of `dt`.
+
+def rk4(field: Callable, x0, dt, steps: int, *, record: bool = False):
+    """`steps` RK4 steps of x' = field(x, t) from x0 at t = 0.
 
     Returns x(steps dt), or every state (steps + 1, nx) when `record`. Pure and
     jittable (dt may be traced)."""
 
-    def f(x, t):
-        return plant.dynamics(x, control(x, t))
-
     def step(x, k):
-        t = k * dt
-        k1 = f(x, t)
-        k2 = f(x + 0.5 * dt * k1, t + 0.5 * dt)
-        k3 = f(x + 0.5 * dt * k2, t + 0.5 * dt)
-        k4 = f(x + dt * k3, t + dt)
-        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        x = rk4_step(field, x, k * dt, dt)
         return x, x if record else None
 
     final, states = jax.lax.scan(step, x0, jnp.arange(steps))
     return jnp.concatenate([x0[None], states]) if record else final
+
+
+def stage_rk4(plant, control: Callable, x0, dt, steps: int, *, record: bool = False):
+    """`rk4` of x' = plant.dynamics(x, control(x, t))."""
+    return rk4(lambda x, t: plant.dynamics(x, control(x, t)), x0, dt, steps, record=record)

@@ -33,6 +33,7 @@ from reachkit import plants
 from reachkit.control.feedback_linearization import state_linearizing_torque
 from reachkit.control.lq import controllability_gramian, integrator_chain, minimum_energy
 from reachkit.control.primitives import PrimitiveSet
+from rollouts import rk4
 
 T = 0.8
 
@@ -117,15 +118,7 @@ def rk4_final_state(A, B, control, z0):
     def f(z, t):
         return A @ z + B @ control(z, t)
 
-    def step(z, k):
-        t = k * dt
-        k1 = f(z, t)
-        k2 = f(z + 0.5 * dt * k1, t + 0.5 * dt)
-        k3 = f(z + 0.5 * dt * k2, t + 0.5 * dt)
-        k4 = f(z + dt * k3, t + dt)
-        return z + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4), None
-
-    return jax.lax.scan(step, z0, jnp.arange(steps))[0]
+    return rk4(f, z0, dt, steps)
 
 
 def joint_space_primitives(nq, base, gain=None):

@@ -21,6 +21,7 @@ from reachkit.control.lq import (
     minimum_energy,
 )
 from reachkit.control.minimum_jerk import minimum_jerk, quintic_coefficients, quintic_state
+from rollouts import rk4
 
 
 def random_spd(rng, n, *, semi=False):
@@ -66,15 +67,7 @@ def rk4_final(problem, z0, zf, perturbation, *, steps=400):
         v = problem.control(z0, zf, t) + sine_basis(t, m, problem.T) @ perturbation
         return jnp.append(A @ z + B @ v, 0.5 * (z @ Q @ z + v @ R @ v))
 
-    def step(y, k):
-        t = k * dt
-        k1 = f(y, t)
-        k2 = f(y + 0.5 * dt * k1, t + 0.5 * dt)
-        k3 = f(y + 0.5 * dt * k2, t + 0.5 * dt)
-        k4 = f(y + dt * k3, t + dt)
-        return y + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4), None
-
-    y = jax.lax.scan(step, jnp.append(z0, 0.0), jnp.arange(steps))[0]
+    y = rk4(f, jnp.append(z0, 0.0), dt, steps)
     return y[:-1], y[-1]
 
 

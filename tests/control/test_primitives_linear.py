@@ -19,6 +19,7 @@ from reachkit.control.primitives import (
     TerminalGain,
     table4_primitives,
 )
+from rollouts import rk4
 
 T = 1.0
 A2, B2 = integrator_chain(2, 2)  # planar double integrator, n = 4, m = 2
@@ -40,15 +41,7 @@ def _rollout(primitive_set, z_start, z0, target, disturbance, steps=400):
         v = primitive_set.control(z0, z, t, target)
         return problem.A @ z + problem.B @ (v + disturbance)
 
-    def step(z, k):
-        t = k * dt
-        k1 = f(z, t)
-        k2 = f(z + 0.5 * dt * k1, t + 0.5 * dt)
-        k3 = f(z + 0.5 * dt * k2, t + 0.5 * dt)
-        k4 = f(z + dt * k3, t + dt)
-        return z + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4), None
-
-    return jax.lax.scan(step, z_start, jnp.arange(steps))[0]
+    return rk4(f, z_start, dt, steps)
 
 
 @pytest.fixture(scope="module")

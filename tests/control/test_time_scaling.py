@@ -27,7 +27,7 @@ from reachkit.control.time_scaling import (
     time_scaled_combinators,
 )
 from reachkit.task import Task
-from rollouts import stage_rk4
+from rollouts import rk4, stage_rk4
 
 T = 1.0
 NQ = 2
@@ -152,15 +152,7 @@ def _rk4_chain(arm, prims, x0, xf, alpha, steps=200):
     def f(x, t):
         return arm.dynamics(x, prims.chain_control(arm, x0, x, t, xf, alpha))
 
-    def step(x, i):
-        t = i * dt
-        k1 = f(x, t)
-        k2 = f(x + 0.5 * dt * k1, t + 0.5 * dt)
-        k3 = f(x + 0.5 * dt * k2, t + 0.5 * dt)
-        k4 = f(x + dt * k3, t + dt)
-        return x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4), None
-
-    return jax.lax.scan(step, x0, jnp.arange(steps))[0]
+    return rk4(f, x0, dt, steps)
 
 
 @eqx.filter_jit
@@ -439,16 +431,7 @@ def _double_integrator_closed_loop(prims, z_planned, z_start, zf, alpha, steps=4
         v = prims.control(z_planned, z, t, zf, alpha)
         return jnp.concatenate([z[NQ:], v])
 
-    def step(z, k):
-        t = k * dt
-        k1 = f(z, t)
-        k2 = f(z + 0.5 * dt * k1, t + 0.5 * dt)
-        k3 = f(z + 0.5 * dt * k2, t + 0.5 * dt)
-        k4 = f(z + dt * k3, t + dt)
-        z = z + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        return z, z
-
-    states = jnp.concatenate([z_start[None], jax.lax.scan(step, z_start, jnp.arange(steps))[1]])
+    states = rk4(f, z_start, dt, steps, record=True)
     return normalize_state(states, alpha, NQ)
 
 

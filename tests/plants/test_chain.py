@@ -15,6 +15,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from reachkit.plants.chain import Chain, planar_chain
+from reachkit.sim import rk4_step
 
 SEEDS = st.integers(0, 2**32 - 1)
 EXAMPLES = settings(max_examples=25, deadline=None)
@@ -117,15 +118,8 @@ def rk4_energies(chain, x0, tau):
     """E(0), then E and KE after each RK4 step of x' = dynamics(x, tau), and V(0)."""
     n = chain.nq
 
-    def f(x):
-        return chain.dynamics(x, tau)
-
     def step(x, _):
-        k1 = f(x)
-        k2 = f(x + 0.5 * RK4_DT * k1)
-        k3 = f(x + 0.5 * RK4_DT * k2)
-        k4 = f(x + RK4_DT * k3)
-        x = x + RK4_DT / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        x = rk4_step(lambda x, t: chain.dynamics(x, tau), x, 0.0, RK4_DT)
         return x, (energy(chain, x[:n], x[n:]), chain.kinetic_energy(x[:n], x[n:]))
 
     _, (energies, kinetic) = jax.lax.scan(step, x0, None, length=RK4_STEPS)

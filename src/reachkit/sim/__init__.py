@@ -5,5 +5,6 @@ from ..task import stack_tasks as stack_tasks
 from .simulate import INTEGRATORS as INTEGRATORS
 from .simulate import ForcePulse as ForcePulse
 from .simulate import Trajectory as Trajectory
+from .simulate import rk4_step as rk4_step
 from .simulate import simulate as simulate
 from .simulate import simulate_batch as simulate_batch

@@ -73,6 +73,11 @@ def _integrate(
         x_rest = x[npos:] + dt * f(x, t)[npos:]
         x_mid = jnp.concatenate([x[:npos], x_rest])
         return jnp.concatenate([x[:npos] + dt * plant.position_rate(x_mid, u), x_rest])
+    return rk4_step(f, x, t, dt)
+
+
+def rk4_step(f: Callable, x: Array, t: Array, dt) -> Array:
+    """One classical Runge-Kutta step of x' = f(x, t) from (x, t) over dt."""
     k1 = f(x, t)
     k2 = f(x + 0.5 * dt * k1, t + 0.5 * dt)
     k3 = f(x + 0.5 * dt * k2, t + 0.5 * dt)
