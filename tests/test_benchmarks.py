@@ -1,4 +1,4 @@
-"""Smoke tests of the primitives benchmark (benchmarks/primitives.py) at tiny sizes.
+"""Smoke tests of the primitives benchmark (reachkit.benchmarks.primitives) at tiny sizes.
 
 No timing is asserted (the machines are noisy): the rows must be finite and
 positive, and the reaches they time must be correct ones: they end within 1 mm of
@@ -17,9 +17,9 @@ import math
 
 import numpy as np
 import pytest
-from benchmarks import primitives
 
 from reachkit import plants
+from reachkit.benchmarks import primitives
 
 ENDPOINT_TOLERANCE = 1e-3  # m, the reaching experiments' invariant
 
@@ -113,8 +113,9 @@ def test_sizes_are_validated(arm):
 
 @pytest.mark.slow
 def test_report_prints_the_three_tables(rows):
-    from benchmarks.__main__ import report_primitives
     from rich.console import Console
+
+    from reachkit.benchmarks.runner import report_primitives
 
     console = Console(file=io.StringIO(), width=200)
     report_primitives(rows, console)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import sys
 
 import numpy as np
 import pytest
@@ -142,33 +141,11 @@ def test_default_q0_stays_inside_the_joint_limits():
     assert np.all(q > np.asarray(hoap2.lower)) and np.all(q < np.asarray(hoap2.upper))
 
 
-@pytest.fixture
-def without_benchmarks_module():
-    """Forget any imported `benchmarks` package before and after the test."""
+def test_bench_runs_the_installed_benchmarks(monkeypatch):
+    from reachkit.benchmarks import runner
 
-    def forget():
-        for name in [m for m in sys.modules if m == "benchmarks" or m.startswith("benchmarks.")]:
-            del sys.modules[name]
-
-    forget()
-    yield
-    forget()
-
-
-def test_bench_outside_a_checkout_says_where_to_run_it(tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)
-    result = invoke("bench")
-    assert result.exit_code == 1 and "source checkout" in result.output.replace("\n", " ")
-
-
-def test_bench_runs_the_checkout_benchmarks(tmp_path, monkeypatch, without_benchmarks_module):
-    package = tmp_path / "benchmarks"
-    package.mkdir()
-    (package / "__init__.py").write_text("")
-    (package / "__main__.py").write_text(
-        "def main(argv):\n    print('benchmarks got', argv)\n    return 3\n"
-    )
-    monkeypatch.chdir(tmp_path)
+    calls = []
+    monkeypatch.setattr(runner, "main", lambda argv: calls.append(argv) or 3)
     result = invoke("bench", "--quick")
-    assert "benchmarks got ['--quick']" in result.output
+    assert calls == [["--quick"]]
     assert result.exit_code == 3

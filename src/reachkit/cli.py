@@ -6,8 +6,6 @@ Generated results go below ``results/`` in the current directory unless
 
 from __future__ import annotations
 
-import importlib
-import sys
 from contextlib import contextmanager
 from enum import StrEnum
 from pathlib import Path
@@ -296,16 +294,7 @@ def reproduce(
 
 @app.command()
 def bench(quick: Annotated[bool, typer.Option(help="Short benchmarks.")] = False) -> None:
-    """Run the benchmarks (python -m benchmarks) from the root of a source checkout."""
-    root = Path.cwd()
-    if not (root / "benchmarks" / "__main__.py").is_file():
-        _fail(
-            f"no benchmarks/ package in {root}: the benchmarks live in the source "
-            "repository; run `reachkit bench` from the root of a source checkout"
-        )
-    sys.path.insert(0, str(root))
-    try:
-        status = importlib.import_module("benchmarks.__main__").main(["--quick"] if quick else [])
-    finally:
-        sys.path.remove(str(root))
-    raise typer.Exit(status or 0)
+    """Run the benchmarks (reachkit.benchmarks) and print their ratios."""
+    from .benchmarks.runner import main
+
+    raise typer.Exit(main(["--quick"] if quick else []) or 0)

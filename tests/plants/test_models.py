@@ -182,3 +182,25 @@ def test_registry_describes_every_model():
 def test_planar_family_refuses_bad_sizes(bad):
     with pytest.raises(ValueError, match="positive integer"):
         plants.planar_family(bad)
+
+
+def test_telescopic_arm_is_its_skeleton_driven_through_the_moment_arms():
+    """The linear plant's accelerations are the skeleton's forward dynamics under
+    tau = R f, with f_i = a_i - b qd_i - k (q_i - rest) (Todorov-Li-Pan 5.3)."""
+    from reachkit.plants import AbstractMechanicalPlant
+    from reachkit.plants.models import TELESCOPIC_MOMENT_ARMS
+
+    arm, skeleton = plants.get("telescopic_arm"), plants.get("telescopic_skeleton")
+    assert isinstance(skeleton, AbstractMechanicalPlant)
+    np.testing.assert_allclose(skeleton.mass_matrix(jnp.zeros(2)), [[2.0, 1.0], [1.0, 1.0]])
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        q, qd, a = rng.normal(size=2), rng.normal(size=2), rng.normal(size=3)
+        x = np.concatenate([q, qd, a, [1.0, 0.2]])
+        lengths = np.array([q[0], q[1], q[0] + q[1]])
+        rates = np.array([qd[0], qd[1], qd[0] + qd[1]])
+        forces = a - 10.0 * rates - 10.0 * (lengths - 0.3)
+        tau = TELESCOPIC_MOMENT_ARMS @ forces
+        qdd = skeleton.forward_dynamics(jnp.asarray(q), jnp.asarray(qd), jnp.asarray(tau))
+        np.testing.assert_allclose(arm.dynamics(jnp.asarray(x), jnp.zeros(3))[2:4], qdd, atol=1e-12)
+        assert np.allclose(skeleton.output(jnp.concatenate([q, qd])), q[0] + q[1])

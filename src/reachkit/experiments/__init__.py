@@ -1,16 +1,16 @@
 """Experiments: one per figure or table of a seed (run, check, plot), found by id.
 
-`ids()` lists the registered experiments and `get(id)` returns one; the report
-(`reachkit.report.run_experiment`) runs it and writes its outputs.
+One sub-package per seed (`nori_frezza`, later `hersch_billard` and
+`todorov_li_pan`) and `demo` for demonstrations; one module per figure or table.
+Registration is automatic: every module of a sub-package is imported here, and a
+module registers its experiment with `register` when it is imported, so adding a
+module is enough. `ids()` lists the registered experiments and `get(id)` returns
+one; the report (`reachkit.report.run_experiment`) runs it and writes its outputs.
 """
 
-from . import demo_reach as demo_reach
-from . import nf_fig2 as nf_fig2
-from . import nf_fig3 as nf_fig3
-from . import nf_fig4_table5 as nf_fig4_table5
-from . import nf_growth as nf_growth
-from . import nf_robustness as nf_robustness
-from . import nf_timescale as nf_timescale
+import importlib
+import pkgutil
+
 from .base import KINDS as KINDS
 from .base import Check as Check
 from .base import Experiment as Experiment
@@ -24,4 +24,19 @@ from .base import register as register
 from .base import seed as seed
 from .chunks import chunk_path as chunk_path
 from .chunks import run_chunks as run_chunks
-from .demo_reach import DemoReach as DemoReach
+
+#: The sub-packages that hold experiments, one per seed (and the demonstrations).
+SEED_PACKAGES = ("demo", "nori_frezza")
+
+
+def _import_experiment_modules() -> None:
+    """Import every module of the seed sub-packages, which registers their experiments."""
+    for package_name in SEED_PACKAGES:
+        package = importlib.import_module(f"{__name__}.{package_name}")
+        for module in pkgutil.iter_modules(package.__path__):
+            importlib.import_module(f"{package.__name__}.{module.name}")
+
+
+_import_experiment_modules()
+
+from .demo.demo_reach import DemoReach as DemoReach  # noqa: E402

@@ -8,7 +8,10 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+from ._mechanical import AbstractMechanicalPlant as AbstractMechanicalPlant
+from ._mechanical import check_mechanical as check_mechanical
 from ._plant import AbstractPlant as AbstractPlant
+from ._plant import plant_name as plant_name
 from .chain import Chain as Chain
 from .chain import planar_chain as planar_chain
 from .linear import KinematicPlant as KinematicPlant
@@ -18,6 +21,7 @@ from .models import hoap2_arm as hoap2_arm
 from .models import nori_frezza_arm as nori_frezza_arm
 from .models import planar_family as planar_family
 from .models import telescopic_arm as telescopic_arm
+from .models import telescopic_skeleton as telescopic_skeleton
 from .urdf import load_urdf as load_urdf
 
 _MODELS: dict[str, Callable[..., AbstractPlant]] = {
@@ -25,6 +29,7 @@ _MODELS: dict[str, Callable[..., AbstractPlant]] = {
     "planar_family": planar_family,
     "hoap2_arm": hoap2_arm,
     "telescopic_arm": telescopic_arm,
+    "telescopic_skeleton": telescopic_skeleton,
     "double_integrator": double_integrator,
 }
 

@@ -6,7 +6,10 @@ import abc
 
 import equinox as eqx
 import jax.numpy as jnp
+import numpy as np
 from jax import Array
+
+from .._validate import is_concrete
 
 
 class AbstractPlant(eqx.Module):
@@ -19,6 +22,11 @@ class AbstractPlant(eqx.Module):
     derivative is given by later states (a mechanical plant has q then qd); the
     semi-implicit Euler integrator updates the other states first and then the
     positions with the new values. Plants without such structure leave it at 0.
+
+    Control bounds: `u_min` and `u_max` (nu,), unbounded (-inf, +inf) unless the
+    plant declares them in fields `control_min` and `control_max` (e.g. muscle
+    activations in [0, 1]; build them with `control_bounds`). The simulator
+    applies `clip_control` to every control; controllers and optimizers read them.
     """
 
     @property
@@ -49,6 +57,20 @@ class AbstractPlant(eqx.Module):
     def output(self, x: Array) -> Array:
         """Task output y = h(x), shape (ny,)."""
 
+    @property
+    def u_min(self) -> Array:
+        """Lower control bounds (nu,) (-inf: unbounded)."""
+        return getattr(self, "control_min", jnp.full(self.nu, -jnp.inf))
+
+    @property
+    def u_max(self) -> Array:
+        """Upper control bounds (nu,) (+inf: unbounded)."""
+        return getattr(self, "control_max", jnp.full(self.nu, jnp.inf))
+
+    def clip_control(self, u: Array) -> Array:
+        """u clipped to [u_min, u_max], (nu,): the control the plant can apply."""
+        return jnp.clip(u, self.u_min, self.u_max)
+
     def position_rate(self, x: Array, u: Array) -> Array:
         """The time derivative of the position states, shape (n_position,)."""
         return self.dynamics(x, u)[: self.n_position]
@@ -77,3 +99,30 @@ def split_state(x: Array, nq: int) -> tuple[Array, Array]:
 def join_state(q: Array, qd: Array) -> Array:
     """Stack q and qd into x = [q, qd]."""
     return jnp.concatenate([q, qd], axis=-1)
+
+
+def control_bounds(nu: int, u_min, u_max) -> tuple[Array, Array]:
+    """Control bounds (nu,) each from scalars, arrays or None (unbounded).
+
+    Raises ValueError for a wrong shape, NaN or a lower bound above the upper one.
+    """
+    bounds = []
+    for name, value, default in (("u_min", u_min, -jnp.inf), ("u_max", u_max, jnp.inf)):
+        value = jnp.asarray(default if value is None else value, jnp.float64)
+        if value.shape not in ((), (nu,)):
+            raise ValueError(f"{name} must be a scalar or have shape ({nu},), got {value.shape}")
+        bounds.append(jnp.broadcast_to(value, (nu,)))
+    lower, upper = bounds
+    if is_concrete(lower, upper):
+        lo, up = np.asarray(lower), np.asarray(upper)
+        if np.any(np.isnan(lo)) or np.any(np.isnan(up)) or np.any(lo > up):
+            raise ValueError(
+                f"control bounds must satisfy u_min <= u_max (no NaN), got u_min {lo.tolist()} "
+                f"and u_max {up.tolist()}"
+            )
+    return lower, upper
+
+
+def plant_name(plant: AbstractPlant) -> str:
+    """A plant's label for messages: its `name` field, else its class name."""
+    return str(getattr(plant, "name", type(plant).__name__))

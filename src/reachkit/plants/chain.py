@@ -40,7 +40,8 @@ from .._validate import (
     check_symmetric_positive_definite,
     is_concrete,
 )
-from ._plant import AbstractPlant, join_state, split_state
+from ._mechanical import AbstractMechanicalPlant
+from ._plant import control_bounds, join_state, split_state
 
 JOINT_TYPES = ("revolute", "prismatic")
 N_LINK_PARAMETERS = 10  # m, m c (3), rotational inertia at the joint frame origin (6)
@@ -207,7 +208,7 @@ def solve_positive_definite(matrix: Array, rhs: Array) -> Array:
     return jnp.stack(x)
 
 
-class Chain(AbstractPlant):
+class Chain(AbstractMechanicalPlant):
     """A serial chain of n revolute or prismatic joints, x = [q, qd], u = tau.
 
     Dynamics: M(q) qdd + C(q, qd) qd + g(q) + F qd = tau, with F the diagonal
@@ -233,6 +234,7 @@ class Chain(AbstractPlant):
         (default (0, 0, -9.81), as in Pinocchio).
     friction: (n,) viscous joint friction [N m s / rad or N s / m] (zero).
     lower, upper: (n,) joint limits (unbounded).
+    u_min, u_max: torque bounds [N m or N], scalars or (n,) (unbounded).
     task_axes: which end-effector coordinates form the task output y (all three;
         planar chains use (0, 1)).
     name: a label.
@@ -250,6 +252,8 @@ class Chain(AbstractPlant):
     friction: Array
     lower: Array
     upper: Array
+    control_min: Array
+    control_max: Array
     joint_types: tuple[str, ...] = eqx.field(static=True)
     task_axes: tuple[int, ...] = eqx.field(static=True)
     name: str = eqx.field(static=True)
@@ -270,6 +274,8 @@ class Chain(AbstractPlant):
         friction=None,
         lower=None,
         upper=None,
+        u_min=None,
+        u_max=None,
         task_axes=(0, 1, 2),
         name="chain",
     ):
@@ -301,6 +307,7 @@ class Chain(AbstractPlant):
         self.friction = jnp.zeros(n) if friction is None else jnp.asarray(friction, f64)
         self.lower = jnp.full(n, -jnp.inf) if lower is None else jnp.asarray(lower, f64)
         self.upper = jnp.full(n, jnp.inf) if upper is None else jnp.asarray(upper, f64)
+        self.control_min, self.control_max = control_bounds(n, u_min, u_max)
         self._validate()
 
     def _validate(self) -> None:
@@ -362,20 +369,8 @@ class Chain(AbstractPlant):
         return len(self.joint_types)
 
     @property
-    def nx(self) -> int:
-        return 2 * self.nq
-
-    @property
-    def nu(self) -> int:
-        return self.nq
-
-    @property
     def ny(self) -> int:
         return len(self.task_axes)
-
-    @property
-    def n_position(self) -> int:
-        return self.nq
 
     @property
     def _revolute(self) -> np.ndarray:
@@ -472,6 +467,10 @@ class Chain(AbstractPlant):
         qd = self._check_q("qd", qd)
         return jax.jvp(lambda qq: self.jacobian(qq) @ qd, (q,), (qd,))[1]
 
+    def output_jdot_qdot(self, q: Array, qd: Array) -> Array:
+        """Jdot qd of the task output y = fk(q)[task_axes], (ny,) [m/s^2]."""
+        return self.jdot_qdot(q, qd)[jnp.asarray(self.task_axes)]
+
     # ----------------------------------------------------------- dynamics
     def link_parameters(self) -> Array:
         """Inertial parameters of each link, (n, 10); see `link_parameters`."""
@@ -560,22 +559,6 @@ class Chain(AbstractPlant):
         return -jnp.sum(self.masses * (com_world @ self.gravity_vector))
 
     # ----------------------------------------------------------- plant
-    def drift(self, x: Array) -> Array:
-        q, qd = split_state(x, self.nq)
-        return join_state(qd, self.forward_dynamics(q, qd, jnp.zeros(self.nq)))
-
-    def control_matrix(self, x: Array) -> Array:
-        q, _ = split_state(x, self.nq)
-        m_inv = jnp.linalg.inv(self.mass_matrix(q))
-        return jnp.concatenate([jnp.zeros((self.nq, self.nq)), m_inv], 0)
-
-    def dynamics(self, x: Array, u: Array) -> Array:
-        q, qd = split_state(x, self.nq)
-        return join_state(qd, self.forward_dynamics(q, qd, u))
-
-    def position_rate(self, x: Array, u: Array) -> Array:
-        return x[self.nq :]
-
     def output(self, x: Array) -> Array:
         return self.fk(x[: self.nq])[jnp.asarray(self.task_axes)]
 
@@ -597,6 +580,8 @@ def planar_chain(
     friction=None,
     lower=None,
     upper=None,
+    u_min=None,
+    u_max=None,
     name="planar chain",
 ) -> Chain:
     """A planar chain of revolute joints about z, moving in the horizontal x-y plane.
@@ -634,6 +619,8 @@ def planar_chain(
         friction=friction,
         lower=lower,
         upper=upper,
+        u_min=u_min,
+        u_max=u_max,
         task_axes=(0, 1),
         name=name,
     )

@@ -8,7 +8,7 @@ import numpy as np
 from jax import Array
 
 from .._validate import check_finite, check_shape
-from ._plant import AbstractPlant
+from ._plant import AbstractPlant, control_bounds
 from .chain import Chain
 
 
@@ -22,16 +22,29 @@ class LinearPlant(AbstractPlant):
     C: (ny, nx) output matrix (default: the identity, y = x).
     n_position: number of leading states that are positions, for the
         semi-implicit Euler integrator (0: no such structure).
+    u_min, u_max: control bounds, scalars or (nu,) (unbounded).
     name: a label.
     """
 
     A: Array
     B: Array
     C: Array
+    control_min: Array
+    control_max: Array
     position_states: int = eqx.field(static=True)
     name: str = eqx.field(static=True)
 
-    def __init__(self, A, B, C=None, *, n_position: int = 0, name: str = "linear plant"):
+    def __init__(
+        self,
+        A,
+        B,
+        C=None,
+        *,
+        n_position: int = 0,
+        u_min=None,
+        u_max=None,
+        name: str = "linear plant",
+    ):
         A = jnp.asarray(A, jnp.float64)
         B = jnp.asarray(B, jnp.float64)
         if A.ndim != 2 or A.shape[0] != A.shape[1]:
@@ -47,6 +60,7 @@ class LinearPlant(AbstractPlant):
         if not 0 <= n_position <= nx // 2:
             raise ValueError(f"n_position must be in [0, {nx // 2}], got {n_position}")
         self.A, self.B, self.C = A, B, C
+        self.control_min, self.control_max = control_bounds(B.shape[1], u_min, u_max)
         self.position_states = int(n_position)
         self.name = name
 

@@ -141,6 +141,35 @@ def hoap2_arm() -> Chain:
     )
 
 
+#: Moment arms of the telescopic arm's actuators (Todorov-Li-Pan 5.3): actuator i
+#: (columns: base-E, E-H, base-H) exerts its force on the joints with these weights.
+TELESCOPIC_MOMENT_ARMS = np.array([[1.0, 0.0, 1.0], [0.0, 1.0, 1.0]])
+
+
+def telescopic_skeleton() -> Chain:
+    """The skeleton of the telescopic arm (Todorov-Li-Pan 5.3) as a mechanical plant.
+
+    Two prismatic joints along x: q1 is the "elbow" E's position, q2 the distance
+    from E to the "hand" H, each carrying a unit point mass at its joint (a tiny
+    isotropic inertia keeps the tensor positive definite; it never acts, since
+    nothing rotates). M = [[2, 1], [1, 1]] kg, no gravity along the line. The
+    actuators act on it through `TELESCOPIC_MOMENT_ARMS`: tau = R f.
+    """
+    point = 1e-6 * np.eye(3)
+    return Chain(
+        ("prismatic", "prismatic"),
+        np.tile([1.0, 0.0, 0.0], (2, 1)),
+        np.tile(np.eye(3), (2, 1, 1)),
+        np.zeros((2, 3)),
+        [1.0, 1.0],
+        np.zeros((2, 3)),
+        np.stack([point, point]),
+        gravity_vector=(0.0, 0.0, 0.0),
+        task_axes=(0,),
+        name="telescopic_skeleton",
+    )
+
+
 def telescopic_arm(
     damping: float = 10.0, stiffness: float = 10.0, rest_length: float = 0.3, tau: float = 0.04
 ) -> LinearPlant:

@@ -1,0 +1,1 @@
+"""Experiments of Nori & Frezza 2005, motion primitives: one module per figure or table."""

@@ -1,0 +1,648 @@
+"""Nori & Frezza 2005, section 4.2: feedback on the nominal trajectory makes primitives robust.
+
+Section 4.2 opens with "The solution proposed in section 4.1 is not robust. The
+presence of disturbances and errors in the system dynamics may preclude the
+achievement of the goal. Robustness can be obtained adding a feedback on the error
+between the nominal trajectory z_d and the actual trajectory" (eqs. (24)-(26)), and
+Note 7 adds that for point-to-point movements "a time-varying gain is preferable",
+obtained from a fixed-final-state LQ problem. This experiment drives the arm of
+Table 1 with Table 4's minimum-jerk task primitives (eqs. (36), (41)) in three
+variants (feedforward only, Table 4's constant G, Note 7's time-varying gain) under
+four conditions (nominal, control-multiplicative noise, a force pulse at the hand,
+a 20 % mass mismatch of the controller's model) and measures the endpoint error.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import ClassVar
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import Array
+from matplotlib.figure import Figure
+
+from ... import plants
+from ...control.optimal.lq import MinimumJerk, integrator_chain, minimum_energy
+from ...control.primitives.primitive_set import (
+    TABLE4_CONVERGENCE_POINTS,
+    PrimitiveSet,
+    TerminalGain,
+    table4_primitives,
+)
+from ...control.primitives.task_primitives import TaskPrimitiveController
+from ...plants import Chain
+from ...sim import ForcePulse, Task, Trajectory, simulate_batch, stack_tasks
+from ..base import Check, Experiment, ExperimentConfig, Result, Table, invariant, register, seed
+from ..reach_checks import ENDPOINT_TOLERANCE, finite_check
+
+VARIANTS = ("feedforward", "constant_gain", "terminal_gain")
+VARIANT_LABELS = {
+    "feedforward": "feedforward only",
+    "constant_gain": "Table 4 constant G",
+    "terminal_gain": "Note 7 time-varying G(t)",
+}
+CONDITIONS = ("nominal", "noise", "pulse", "mismatch")
+CONDITION_LABELS = {
+    "nominal": "nominal",
+    "noise": "control noise",
+    "pulse": "force pulse",
+    "mismatch": "mass mismatch",
+}
+PERTURBATIONS = CONDITIONS[1:]
+#: Endpoint tolerance of the time-varying-gain variant under a perturbation [m]: the
+#: same 1 mm as a nominal reach (reach_checks.ENDPOINT_TOLERANCE), a tenth of a
+#: fingertip; the gain annihilates the error at T, so a perturbed reach must end as
+#: close as an unperturbed one.
+PERTURBED_TOLERANCE = ENDPOINT_TOLERANCE
+#: Largest relative difference between the simulated endpoint deviation under the
+#: pulse and its prediction by the error dynamics (27): the prediction holds the
+#: hand's acceleration d = Lambda^-1 F at each step's start, an error first-order in
+#: dt (about 1e-3 of d per 1 ms step along these paths), so a few 1e-3; 0.5 %.
+ERROR_DYNAMICS_RTOL = 0.005
+
+SECTION42_CLAIM = (
+    "The solution proposed in section 4.1 is not robust. The presence of disturbances "
+    "and errors in the system dynamics may preclude the achievement of the goal. "
+    "Robustness can be obtained adding a feedback on the error between the nominal "
+    "trajectory z_d and the actual trajectory (section 4.2, eq. (24))"
+)
+SECTION8_CLAIM = (
+    "we used results in Section 4.1.1 and Section 4.2 to construct a set of robust and "
+    "LQ-optimal motion primitives (section 8; Table 4: 'The gain matrix G is chosen as "
+    "in (Shadmehr & Mussa-Ivaldi, 1994)')"
+)
+NOTE7_CLAIM = (
+    "while performing point to point movements, one is mainly interested in annihilating "
+    "the error at the end of the movement duration (Todorov and Jordan 2002). In these "
+    "situations a time-varying gain is preferable (Note 7)"
+)
+
+
+def scaled_inertia(chain: Chain, factor: float) -> Chain:
+    """The chain with every link's mass, first moment m c and inertia scaled by `factor`.
+
+    Built from the Chain's fields: masses and inertias about the centres of mass
+    times `factor`, centres of mass unchanged (so m c scales with m), which scales
+    each link's inertial parameters (`Chain.link_parameters`, Nori-Frezza eq. (64))
+    and hence M(q) and C(q, qd) by `factor`. Kinematics and friction are unchanged.
+
+    Raises ValueError unless `factor` is a positive finite number.
+    """
+    if not isinstance(chain, Chain):
+        raise TypeError(f"chain must be a reachkit Chain, got {type(chain).__name__}")
+    if not (isinstance(factor, float | int) and np.isfinite(factor) and factor > 0):
+        raise ValueError(f"the inertia scale factor must be a positive number, got {factor!r}")
+    return eqx.tree_at(
+        lambda c: (c.masses, c.inertias), chain, (factor * chain.masses, factor * chain.inertias)
+    )
+
+
+def feedforward_primitives(T) -> PrimitiveSet:
+    """Table 4's three minimum-jerk primitives zeta^k without feedback (section 4.1, eq. (23)):
+    v = sum_k lambda_k zeta^k(z0, t), the same convergence points and combinators (42)
+    as `table4_primitives`, G = 0."""
+    return PrimitiveSet(
+        MinimumJerk(2, T), TABLE4_CONVERGENCE_POINTS, output_matrix=jnp.eye(2, 4), feedback=None
+    )
+
+
+def terminal_gain(T) -> TerminalGain:
+    """Note 7's time-varying gain for the linearized hand y'' = v: the fixed-final-state
+    LQ feedback G(t) = R^-1 B^T F12(T - t)^-1 F11(T - t) with Q = 0, R = I, which drives
+    the error eta = z - z_d to 0 at T (per axis G = -[6 / tau^2, 4 / tau], tau = T - t).
+
+    The minimum-jerk problem (`MinimumJerk`) has no such gain: its state is the
+    triple integrator's [y, y', y''] and the primitives feed back z = [y, y'] only,
+    so the error is annihilated with the double integrator's minimum-energy gain.
+    """
+    return TerminalGain(minimum_energy(*integrator_chain(2, 2), T))
+
+
+def primitive_sets(T) -> dict[str, PrimitiveSet]:
+    """The three variants of Table 4's primitives, keyed as `VARIANTS`."""
+    return {
+        "feedforward": feedforward_primitives(T),
+        "constant_gain": table4_primitives(T),
+        "terminal_gain": table4_primitives(T, feedback=terminal_gain(T)),
+    }
+
+
+def zoh_error_map(gain, dt: float) -> Array:
+    """Phi + Gamma G (n, n): one step of the error eta = z - z_d of the double integrator
+    y'' = v (eq. (35)) under v = G eta held over the step (zero-order hold), the
+    discrete form of Note 7's eq. (27), eta' = (A + B G) eta.
+
+    gain: G (p, 2 p) acting on [y, y']; dt: step [s], > 0.
+    Phi = [[I, dt I], [0, I]] and Gamma = [dt^2/2 I; dt I] are exact for the held input.
+    """
+    G = jnp.asarray(gain, jnp.float64)
+    if G.ndim != 2 or G.shape[1] != 2 * G.shape[0]:
+        raise ValueError(f"the gain must be (p, 2 p) on z = [y, y'], got shape {G.shape}")
+    if not dt > 0:
+        raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
+    p = G.shape[0]
+    eye = jnp.eye(p)
+    Phi = jnp.block([[eye, dt * eye], [jnp.zeros((p, p)), eye]])
+    Gamma = jnp.vstack([0.5 * dt**2 * eye, dt * eye])
+    return Phi + Gamma @ G
+
+
+def terminal_error(gains, disturbances, dt: float) -> Array:
+    """eta(T) (n,) from eta(0) = 0 under eta_{k+1} = (Phi + Gamma G_k) eta_k + Gamma d_k.
+
+    The error dynamics (27) of Note 7 driven by an unmodelled hand acceleration
+    d_k (p,) [m/s^2] held over step k (e.g. Lambda^-1 F of a force pulse F, with
+    Lambda^-1 = J M^-1 J^T): z'' = v + d with v = v_ff + G eta, so the deviation
+    from the undisturbed run obeys eta' = (A + B G) eta + B d.
+
+    gains: (steps, p, 2 p) G_k, or one (p, 2 p) gain for every step; disturbances:
+    (steps, p) d_k; dt: step [s].
+    """
+    d = jnp.asarray(disturbances, jnp.float64)
+    if d.ndim != 2:
+        raise ValueError(f"disturbances must be (steps, p), got shape {d.shape}")
+    G = jnp.asarray(gains, jnp.float64)
+    if G.ndim == 2:
+        G = jnp.broadcast_to(G, (d.shape[0], *G.shape))
+    if G.shape != (d.shape[0], d.shape[1], 2 * d.shape[1]):
+        raise ValueError(
+            f"gains must be (steps, p, 2 p) = {(d.shape[0], d.shape[1], 2 * d.shape[1])} "
+            f"or (p, 2 p), got shape {G.shape}"
+        )
+    p = d.shape[1]
+    Gamma = jnp.vstack([0.5 * dt**2 * jnp.eye(p), dt * jnp.eye(p)])
+    maps = jax.vmap(lambda g: zoh_error_map(g, dt))(G)
+
+    def step(eta, inputs):
+        step_map, dk = inputs
+        return step_map @ eta + Gamma @ dk, None
+
+    eta, _ = jax.lax.scan(step, jnp.zeros(2 * p), (maps, d))
+    return eta
+
+
+def hand_mobility(chain: Chain, q: Array) -> Array:
+    """Lambda^-1(q) = J M^-1 J^T (p, p) [1/kg]: the hand acceleration per unit force at
+    the hand (the inverse of the operational-space inertia)."""
+    J = chain.output_jacobian(q)
+    return J @ jnp.linalg.solve(chain.mass_matrix(q), J.T)
+
+
+@dataclass(frozen=True)
+class NFRobustness(Experiment):
+    """Feedforward-only against feedback motion primitives on the Table 1 arm, under
+    control noise, a force pulse and a mass mismatch (Nori & Frezza 2005, sections 4.2,
+    6.1.2, 8; Note 7).
+
+    Reaches as in nf-fig2: the arm (`plants.get("nori_frezza_arm")`) starts at rest at
+    q0 = (pi/4, pi/2) rad and reaches `n_targets` = 8 targets every 45 degrees on a
+    circle of `radius` = 0.12 m around the start in T = 0.5 s; dt = 1 ms, RK4, the
+    rollout lasts exactly T. Controller: `TaskPrimitiveController` (eq. (36): the
+    input-output linearization of eq. (34) from the controller's model, which uses
+    the measured state in every variant) with Table 4's minimum-jerk primitives in
+    three variants (`primitive_sets`): feedforward only (G = 0), Table 4's constant
+    G, and Note 7's time-varying gain (`terminal_gain`).
+
+    Conditions (the seed gives no perturbation; our choices):
+    - nominal: exact model, no perturbation;
+    - noise: control-multiplicative noise u (1 + `noise` eps) with `noise` = 0.1,
+      eps standard normal per joint and step (simulate's `noise=`), `noise_keys` = 16
+      rollouts per target from one PRNG key (`key_seed`): the same noise samples for
+      every variant;
+    - pulse: a force of `pulse_force` = (3, 0) N at the hand (a fixed direction,
+      +x) for `pulse_duration` = 50 ms centred on T/3, its start rounded to the step
+      grid (`reachkit.sim.ForcePulse`);
+    - mismatch: the plant is Table 1's arm, the controller's model has every link's
+      mass, first moment and inertia scaled by `mass_scale` = 1.2 (`scaled_inertia`):
+      the model overestimates the arm by 20 %, which acts on the hand as the
+      disturbance y'' = v + (1 - 1/1.2) J M^-1 u.
+    One `simulate_batch` per (variant, condition); the nominal and mismatch runs carry
+    a zero-force pulse so that a variant's three noise-free runs share one compiled
+    rollout (the zero force adds exactly nothing). `config.quick` cuts the run to
+    4 targets and 4 noise keys per target.
+
+    Measured (default run, mean endpoint error nominal / noise / pulse / mismatch):
+    feedforward 0.042 / 1.05 / 58 / 25 mm, Table 4's G 0.16 / 0.57 / 25 / 7.1 mm, Note
+    7's gain at most 0.0015 mm everywhere. Nominally the feedback variants do not
+    coincide with the feedforward one (eq. (27)'s eta = 0 is a continuous-time fact):
+    the zero-order hold of v leaves z - z_d of order dt, which G feeds back (the
+    constant-G and feedforward hand paths differ by up to 0.18 mm).
+
+    dt = 1 ms suffices for the time-varying gain, so every variant runs at the same dt
+    (the noise is white per step, so its effect depends on dt): `TerminalGain` holds its
+    gain over the last 0.01 T = 5 ms, G = -[6 / tau^2, 4 / tau] = -[240000, 800] per axis,
+    and asks for steps well below 2.5 ms. Under the zero-order hold the error map of
+    that gain (`zoh_error_map`) has spectral radius 0.57 at dt = 1 ms, exactly 1 at
+    2.5 ms and 1.7 at 3 ms; below 1 at every step of the reach (checked).
+    """
+
+    id: ClassVar[str] = "nf-robustness"
+    title: ClassVar[str] = (
+        "Nori-Frezza 4.2 / Note 7: feedforward vs feedback task primitives under "
+        "noise, a force pulse and a 20 % mass mismatch"
+    )
+    seed: ClassVar[str] = (
+        "nori-frezza-2005-motion-primitives, section 4.2 (eqs. (24)-(27), Note 7), "
+        "section 6.1.2 (eq. (36)), section 8 (Table 4, eq. (41))"
+    )
+
+    q0: tuple[float, float] = (np.pi / 4, np.pi / 2)
+    radius: float = 0.12
+    n_targets: int = 8
+    movement_time: float = 0.5
+    dt: float = 1e-3
+    noise: float = 0.1
+    noise_keys: int = 16
+    key_seed: int = 0
+    pulse_force: tuple[float, float] = (3.0, 0.0)
+    pulse_duration: float = 0.05
+    pulse_center: float = 1 / 3  # fraction of T
+    mass_scale: float = 1.2
+    quick_targets: int = 4
+    quick_keys: int = 4
+
+    def __post_init__(self):
+        for name in ("radius", "movement_time", "dt", "pulse_duration", "mass_scale"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a positive number, got {value!r}")
+        for name in ("n_targets", "noise_keys", "quick_targets", "quick_keys"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | np.integer) and value >= 1):
+                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+        if not (np.isfinite(self.noise) and self.noise > 0):
+            raise ValueError(f"noise must be a positive standard deviation, got {self.noise!r}")
+        force = np.asarray(self.pulse_force, dtype=float)
+        if force.shape != (2,) or not np.all(np.isfinite(force)) or not np.any(force != 0):
+            raise ValueError(
+                f"pulse_force must be a finite non-zero hand force (fx, fy) [N], got "
+                f"{self.pulse_force!r}"
+            )
+        if not 0 < self.pulse_center < 1:
+            raise ValueError(
+                f"pulse_center is a fraction of the movement time in (0, 1), got "
+                f"{self.pulse_center!r}"
+            )
+        half = 0.5 * self.pulse_duration / self.movement_time
+        if not (self.pulse_center - half >= 0 and self.pulse_center + half <= 1):
+            raise ValueError(
+                f"the {self.pulse_duration} s pulse centred on {self.pulse_center:.3g} T "
+                f"does not fit in [0, T] with T = {self.movement_time} s"
+            )
+
+    def pulse(self) -> ForcePulse:
+        """The force pulse: `pulse_force` for `pulse_duration` around `pulse_center` T, its
+        start on the step grid (the force, like the control, is sampled at step starts)."""
+        start = self.pulse_center * self.movement_time - 0.5 * self.pulse_duration
+        start = round(start / self.dt) * self.dt
+        return ForcePulse(jnp.asarray(self.pulse_force, jnp.float64), start, self.pulse_duration)
+
+    def run(self, config: ExperimentConfig) -> Result:
+        """Simulate every (variant, condition) in one `simulate_batch` each."""
+        n_targets = self.quick_targets if config.quick else self.n_targets
+        keys = self.quick_keys if config.quick else self.noise_keys
+        arm = plants.get("nori_frezza_arm")
+        heavy = scaled_inertia(arm, self.mass_scale)
+        T = self.movement_time
+        x0 = jnp.concatenate([jnp.asarray(self.q0, jnp.float64), jnp.zeros(2)])
+        start = np.asarray(arm.output(x0))
+        angles = 2 * np.pi * np.arange(n_targets) / n_targets
+        targets = start + self.radius * np.stack([np.cos(angles), np.sin(angles)], -1)
+        noisy_targets = np.repeat(targets, keys, axis=0)
+        steps = round(T / self.dt)
+        pulse = self.pulse()
+        result: Result = {
+            "angles": angles,
+            "start": start,
+            "targets": targets,
+            "noise_targets": noisy_targets,
+            "movement_time": np.asarray(T),
+            "dt": np.asarray(self.dt),
+            "noise_sigma": np.asarray(self.noise),
+            "pulse_force": np.asarray(self.pulse_force),
+            "pulse_start": np.asarray(pulse.start),
+            "pulse_duration": np.asarray(pulse.duration),
+            "pulse_active": np.any(
+                np.asarray(jax.vmap(pulse.at)(self.dt * jnp.arange(steps))) != 0, axis=-1
+            ),
+            "mass_scale": np.asarray(self.mass_scale),
+        }
+        for variant, primitives in primitive_sets(T).items():
+            exact = TaskPrimitiveController(arm, primitives)
+            # A zero force adds exactly nothing; with it the three noise-free conditions
+            # of a variant share one compiled rollout (compiling dominates the run time).
+            no_pulse = {"force_pulse": eqx.tree_at(lambda p: p.force, pulse, 0 * pulse.force)}
+            runs = {
+                "nominal": (exact, targets, no_pulse),
+                "noise": (
+                    exact,
+                    noisy_targets,
+                    {"noise": self.noise, "key": jax.random.key(self.key_seed)},
+                ),
+                "pulse": (exact, targets, {"force_pulse": pulse}),
+                "mismatch": (TaskPrimitiveController(heavy, primitives), targets, no_pulse),
+            }
+            for condition, (controller, goal, options) in runs.items():
+                task = stack_tasks([Task.reach(t, T) for t in goal])
+                x0s = jnp.tile(x0, (len(goal), 1))
+                trajectory = simulate_batch(arm, controller, x0s, task, self.dt, steps, **options)
+                result.update(_arrays(f"{variant}/{condition}", trajectory, goal, condition))
+        gain = terminal_gain(T)
+        result["terminal_gain/spectral_radius"] = np.asarray(
+            _largest_spectral_radius(gain, self.dt, steps)
+        )
+        result["terminal_gain/held_spectral_radius"] = np.asarray(
+            _largest_spectral_radius(gain, self.dt, 1, start=T)
+        )
+        result.update(self._error_dynamics(arm, result))
+        return result
+
+    def _error_dynamics(self, arm: Chain, result: Result) -> Result:
+        """Eq. (27)'s prediction of each variant's endpoint deviation under the pulse:
+        d_k = Lambda^-1(q_k) F_k from the pulse run's states, G_k of the variant."""
+        T, dt = self.movement_time, self.dt
+        steps = round(T / dt)
+        times = dt * jnp.arange(steps)
+        force = result["pulse_active"][:, None] * np.asarray(self.pulse_force)
+        gains = {
+            "feedforward": jnp.zeros((steps, 2, 4)),
+            "constant_gain": jnp.broadcast_to(table4_primitives(T).feedback(0.0), (steps, 2, 4)),
+            "terminal_gain": jax.vmap(terminal_gain(T))(times),
+        }
+        out: Result = {}
+        for variant in VARIANTS:
+            q = jnp.asarray(result[f"{variant}/pulse/states"][:, :-1, : arm.nq])
+            predicted = _predict_pulse(arm, q, jnp.asarray(force), gains[variant], dt)
+            out[f"{variant}/pulse/predicted_deviation"] = np.asarray(predicted)
+        return out
+
+    def checks(self, result: Result) -> list[Check]:
+        """Invariants: nominal reaches (< 1 mm, all variants), feedback beats feedforward
+        under each perturbation, the time-varying gain reaches under each perturbation,
+        eq. (27) predicts the pulse deviation, the held gain is stable, finite states.
+        Seed: section 4.2's, section 8's and Note 7's robustness claims (section 7's
+        errors on the convergence points are nf-fig4-table5's)."""
+        mean = {
+            (v, c): float(result[f"{v}/{c}/endpoint_error"].mean())
+            for v in VARIANTS
+            for c in CONDITIONS
+        }
+        worst = {
+            (v, c): float(result[f"{v}/{c}/endpoint_error"].max())
+            for v in VARIANTS
+            for c in CONDITIONS
+        }
+        mm = 1e3
+        tol_mm = mm * ENDPOINT_TOLERANCE
+        checks = [
+            invariant(
+                f"nominal: {VARIANT_LABELS[v]} reaches [mm]",
+                "largest |y(T) - target| < 1 mm with the exact model",
+                mm * worst[v, "nominal"],
+                tol_mm,
+                mm * worst[v, "nominal"] < tol_mm,
+            )
+            for v in VARIANTS
+        ]
+        for c in PERTURBATIONS:
+            ff = mm * mean["feedforward", c]
+            for v in VARIANTS[1:]:
+                fb = mm * mean[v, c]
+                checks.append(
+                    invariant(
+                        f"{CONDITION_LABELS[c]}: {VARIANT_LABELS[v]} beats feedforward",
+                        "mean endpoint error [mm] with feedback < without",
+                        f"{fb:.4g} mm < {ff:.4g} mm",
+                        None,
+                        fb < ff,
+                    )
+                )
+        ptol_mm = mm * PERTURBED_TOLERANCE
+        for c in PERTURBATIONS:
+            value = mm * worst["terminal_gain", c]
+            checks.append(
+                invariant(
+                    f"{CONDITION_LABELS[c]}: time-varying gain reaches [mm]",
+                    f"largest |y(T) - target| < {ptol_mm:g} mm under the perturbation "
+                    "(the nominal reach tolerance)",
+                    value,
+                    ptol_mm,
+                    value < ptol_mm,
+                )
+            )
+        for v in VARIANTS[:2]:
+            measured = result[f"{v}/pulse/outputs"][:, -1] - result[f"{v}/nominal/outputs"][:, -1]
+            predicted = result[f"{v}/pulse/predicted_deviation"][:, :2]
+            rel = float(
+                np.max(np.linalg.norm(measured - predicted, axis=-1))
+                / np.max(np.linalg.norm(measured, axis=-1))
+            )
+            checks.append(
+                invariant(
+                    f"pulse: eq. (27) predicts the {VARIANT_LABELS[v]} deviation",
+                    "eta(T) of eta' = (A + B G) eta + B Lambda^-1 F (Note 7, with the "
+                    "pulse's hand acceleration) = y_pulse(T) - y_nominal(T)",
+                    rel,
+                    ERROR_DYNAMICS_RTOL,
+                    rel < ERROR_DYNAMICS_RTOL,
+                    "largest |measured - predicted| / largest |measured| over the reaches",
+                )
+            )
+        radius = float(result["terminal_gain/spectral_radius"])
+        held = float(result["terminal_gain/held_spectral_radius"])
+        finite = np.concatenate(
+            [result[f"{v}/{c}/finite"].all(axis=-1) for v in VARIANTS for c in CONDITIONS]
+        )
+        checks += [
+            invariant(
+                "time-varying gain stable at dt",
+                "spectral radius of the zero-order-hold error map Phi + Gamma G(t_k) < 1 "
+                "at every step and at the held (largest) gain",
+                f"largest {radius:.4g}, held gain {held:.3g}",
+                1.0,
+                radius < 1.0 and held < 1.0,
+                f"dt = {1e3 * float(result['dt']):g} ms; the largest radius is at t = 0, "
+                "where G(t) is weakest (the double integrator's poles at 1); TerminalGain "
+                "holds its largest G over the last 0.01 T, stable for dt < 0.005 T",
+            ),
+            finite_check(finite),
+        ]
+        checks += self._seed_checks(mean, worst, result)
+        return checks
+
+    def _seed_checks(self, mean, worst, result: Result) -> list[Check]:
+        mm = 1e3
+        tol_mm = mm * ENDPOINT_TOLERANCE
+        ff = {c: mm * mean["feedforward", c] for c in CONDITIONS}
+        ff_missed = [c for c in PERTURBATIONS if ff[c] > tol_mm]
+        g = {c: mm * mean["constant_gain", c] for c in CONDITIONS}
+        g_worst = {c: mm * worst["constant_gain", c] for c in CONDITIONS}
+        g_reached = [c for c in PERTURBATIONS if g_worst[c] < tol_mm]
+        tv = {c: mm * worst["terminal_gain", c] for c in CONDITIONS}
+        ratio = {c: ff[c] / g[c] for c in PERTURBATIONS}
+        describe = "; ".join
+        G = np.asarray(table4_primitives(self.movement_time).feedback(0.0))
+        stiffness = np.linalg.eigvalsh(-G[:, :2])
+        omega = np.sqrt(stiffness)
+        return [
+            seed(
+                "4.2: feedforward primitives are not robust",
+                SECTION42_CLAIM,
+                describe(f"{CONDITION_LABELS[c]} {ff[c]:.3g} mm" for c in CONDITIONS)
+                + " (mean endpoint error, feedforward only)",
+                f"> {tol_mm:g} mm under every perturbation",
+                len(ff_missed) == len(PERTURBATIONS),
+                f"the feedforward reach ends {ff['nominal']:.2g} mm off nominally (the "
+                "zero-order hold) and misses under "
+                + (", ".join(CONDITION_LABELS[c] for c in ff_missed) or "no perturbation")
+                + f"; the mismatch makes it travel about {self.mass_scale - 1:.0%} too far "
+                f"(y'' = v + (1 - 1/s) J M^-1 u, s = {self.mass_scale:g}); the noise is white "
+                "per 1 ms step and averages out over the reach, so its effect is the smallest.",
+            ),
+            seed(
+                "section 8: Table 4's constant G makes the primitives robust",
+                SECTION8_CLAIM,
+                describe(
+                    f"{CONDITION_LABELS[c]} mean {g[c]:.3g} / max {g_worst[c]:.3g} mm "
+                    f"({ratio[c]:.2g}x less than feedforward)"
+                    for c in PERTURBATIONS
+                ),
+                f"largest endpoint error < {tol_mm:g} mm under every perturbation",
+                len(g_reached) == len(PERTURBATIONS),
+                "G reduces every perturbation's error but reaches under "
+                + (", ".join(CONDITION_LABELS[c] for c in g_reached) or "none of them")
+                + ". It is weak: a stiffness of "
+                f"{stiffness[0]:.3g}-{stiffness[1]:.3g} N/m per kg of hand mass (Shadmehr & "
+                "Mussa-Ivaldi's arm stiffness in N/m used as an acceleration gain), natural "
+                f"frequencies {omega[0]:.2g}-{omega[1]:.2g} rad/s, so omega T = "
+                f"{omega[0] * self.movement_time:.2g}-{omega[1] * self.movement_time:.2g} "
+                "rad: the error has no time to decay within the reach. Nominally G adds "
+                f"error ({g['nominal']:.2g} against {ff['nominal']:.2g} mm): it feeds back "
+                "the zero-order-hold deviation from z_d.",
+            ),
+            seed(
+                "Note 7: a time-varying gain annihilates the error at T",
+                NOTE7_CLAIM,
+                describe(f"{CONDITION_LABELS[c]} max {tv[c]:.2g} mm" for c in CONDITIONS),
+                f"largest endpoint error < {tol_mm:g} mm under every condition, below "
+                "Table 4's constant G",
+                all(tv[c] < tol_mm and tv[c] < g_worst[c] for c in PERTURBATIONS),
+                "the fixed-final-state LQ feedback (Q = 0, R = I on y'' = v; the seed names "
+                "no weights) held over the last 0.01 T; it needs large hand accelerations "
+                "near T (6 / tau^2 per metre of error), which the unbounded torques of the "
+                "model supply.",
+            ),
+        ]
+
+    def plot(self, result: Result, folder: Path) -> list[Path]:
+        """Hand paths (rows: conditions, columns: variants) and a bar chart of the mean and
+        largest endpoint errors per variant and condition."""
+        figure = Figure(figsize=(13, 15), layout="constrained")
+        grid = figure.subfigures(2, 1, height_ratios=[4, 1.2])
+        axes = grid[0].subplots(len(CONDITIONS), len(VARIANTS), sharex=True, sharey=True)
+        start = result["start"]
+        n_targets = len(result["angles"])
+        for i, condition in enumerate(CONDITIONS):
+            for j, variant in enumerate(VARIANTS):
+                ax = axes[i, j]
+                outputs = result[f"{variant}/{condition}/outputs"]
+                goals = result["noise_targets" if condition == "noise" else "targets"]
+                per_target = len(outputs) // n_targets
+                for k in range(len(outputs)):
+                    color = f"C{(k // per_target) % 10}"
+                    path = 100 * (outputs[k] - start)
+                    ax.plot(path[:, 0], path[:, 1], color=color, lw=0.8 if per_target > 1 else 1.2)
+                for k, target in enumerate(goals[::per_target]):
+                    ax.plot(*(100 * (target - start)), "o", color=f"C{k % 10}", fillstyle="none")
+                if condition == "pulse":
+                    active = np.flatnonzero(result["pulse_active"])
+                    for path in outputs:
+                        segment = 100 * (path[active[0] : active[-1] + 2] - start)
+                        ax.plot(segment[:, 0], segment[:, 1], "k", lw=2.5, alpha=0.5)
+                error = 1e3 * result[f"{variant}/{condition}/endpoint_error"]
+                ax.set_title(
+                    f"{CONDITION_LABELS[condition]}, {VARIANT_LABELS[variant]}\n"
+                    f"endpoint error mean {error.mean():.3g} / max {error.max():.3g} mm",
+                    fontsize="medium",
+                )
+                ax.set_aspect("equal")
+                if i == len(CONDITIONS) - 1:
+                    ax.set_xlabel("x - x0 [cm]")
+                if j == 0:
+                    ax.set_ylabel("y - y0 [cm]")
+        force = result["pulse_force"]
+        grid[0].suptitle(
+            f"hand paths (circles: targets; pulse {np.linalg.norm(force):g} N along "
+            f"({force[0]:g}, {force[1]:g}) during the black segments; mismatch: model "
+            f"inertia x {float(result['mass_scale']):g})"
+        )
+        bars = grid[1].subplots(1, 1)
+        width = 0.8 / len(VARIANTS)
+        positions = np.arange(len(CONDITIONS))
+        for j, variant in enumerate(VARIANTS):
+            means = [1e3 * result[f"{variant}/{c}/endpoint_error"].mean() for c in CONDITIONS]
+            maxima = [1e3 * result[f"{variant}/{c}/endpoint_error"].max() for c in CONDITIONS]
+            x = positions + (j - 1) * width
+            bars.bar(x, means, width, color=f"C{j}", label=f"{VARIANT_LABELS[variant]} (mean)")
+            bars.plot(x, maxima, "_", color="k", markersize=14)
+        bars.axhline(1e3 * ENDPOINT_TOLERANCE, color="gray", ls="--", lw=1, label="1 mm")
+        bars.set_yscale("log")
+        bars.set_xticks(positions, [CONDITION_LABELS[c] for c in CONDITIONS])
+        bars.set(ylabel="endpoint error at T [mm]", title="endpoint errors (bars: mean, -: max)")
+        bars.legend(fontsize="small")
+        figure.suptitle(self.title)
+        path = Path(folder) / "robustness.png"
+        figure.savefig(path, dpi=90)
+        return [path]
+
+    def tables(self, result: Result) -> dict[str, Table]:
+        """Endpoint error [mm] at T, mean and max over reaches (and noise keys): variant x
+        condition."""
+        table: Table = {"variant": np.array([VARIANT_LABELS[v] for v in VARIANTS])}
+        for c in CONDITIONS:
+            errors = [1e3 * result[f"{v}/{c}/endpoint_error"] for v in VARIANTS]
+            table[f"{CONDITION_LABELS[c]} mean [mm]"] = np.array([e.mean() for e in errors])
+            table[f"{CONDITION_LABELS[c]} max [mm]"] = np.array([e.max() for e in errors])
+        return {"endpoint error at T": table}
+
+
+def _arrays(prefix: str, trajectory: Trajectory, goals: np.ndarray, condition: str) -> Result:
+    """A batch's hand paths, endpoint errors [m] and finite flags (states and controls
+    too, except for the large noise batch)."""
+    outputs = np.asarray(trajectory.outputs)
+    arrays = {
+        "outputs": outputs,
+        "endpoint_error": np.linalg.norm(outputs[:, -1] - goals, axis=-1),
+        "finite": np.asarray(trajectory.finite),
+    }
+    if condition != "noise":
+        arrays["states"] = np.asarray(trajectory.states)
+        arrays["controls"] = np.asarray(trajectory.controls)
+    return {f"{prefix}/{k}": v for k, v in arrays.items()}
+
+
+def _largest_spectral_radius(
+    gain: TerminalGain, dt: float, steps: int, start: float = 0.0
+) -> Array:
+    """Largest spectral radius of `zoh_error_map(G(t_k), dt)` over t_k = start + k dt."""
+    maps = jax.vmap(lambda t: zoh_error_map(gain(t), dt))(start + dt * jnp.arange(steps))
+    return jnp.max(jnp.abs(jnp.linalg.eigvals(maps)))
+
+
+@eqx.filter_jit
+def _predict_pulse(arm: Chain, q: Array, force: Array, gains: Array, dt: float) -> Array:
+    """`terminal_error` per reach with d_k = Lambda^-1(q_k) F_k: q (batch, steps, nq),
+    force (steps, p), gains (steps, p, 2 p)."""
+
+    def one(q):
+        d = jax.vmap(lambda qk, fk: hand_mobility(arm, qk) @ fk)(q, force)
+        return terminal_error(gains, d, dt)
+
+    return jax.vmap(one)(q)
+
+
+register(NFRobustness())

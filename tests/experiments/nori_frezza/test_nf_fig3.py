@@ -1,0 +1,158 @@
+"""Nori-Frezza Fig. 3 (eq. (43)): the clamped limb's force field of a minimum-jerk
+primitive, against closed forms derived here independently of the library."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import reachkit.experiments.nori_frezza.nf_fig3  # noqa: F401  (registers nf-fig3)
+from reachkit import plants
+from reachkit.control.primitives.primitive_set import TABLE4_GAIN
+from reachkit.experiments import ExperimentConfig
+from reachkit.experiments.nori_frezza.nf_fig3 import (
+    NFFig3,
+    centre_jacobian,
+    elbow_inverse_kinematics,
+    intervals,
+    link_lengths,
+    pairwise_direction_change,
+    spinal_primitive_sets,
+)
+
+ID = "nf-fig3"
+INVARIANTS = {
+    "field vanishes at the convergence point [N]",
+    "eq. (43) equals the operational-space force",
+    "no force at t = 0 [N]",
+    "the gains agree at t = 0 [N]",
+    "grid inverse kinematics [m]",
+    "grid away from singularities",
+    "finite fields",
+}
+SEED_CHECKS = {
+    "single convergence point (a)",
+    "orientation almost constant (b)",
+    "constant G: magnitude increases monotonically (c)",
+    "time-varying G: magnitude peaks then decreases (d)",
+}
+
+
+def test_invariants_pass_and_checks_json_has_the_documented_keys(outcome):
+    assert outcome.passed, outcome.failed_invariants
+    records = json.loads((outcome.folder / "checks.json").read_text())
+    kinds = {r["name"]: r["kind"] for r in records}
+    assert set(kinds) == INVARIANTS | SEED_CHECKS
+    assert {n for n, k in kinds.items() if k == "invariant"} == INVARIANTS
+    assert {n for n, k in kinds.items() if k == "seed"} == SEED_CHECKS
+    assert [p.name for p in outcome.figures] == ["fig3.png", "fig3_time.png"]
+    assert all(p.stat().st_size > 10_000 for p in outcome.figures)
+
+
+def _quintic(t, T):
+    """Flash-Hogan rest-to-rest profile s(t), s'(t) and s''(t) = a(t) for a unit step."""
+    w = t / T
+    s = 10 * w**3 - 15 * w**4 + 6 * w**5
+    sd = (30 * w**2 - 60 * w**3 + 30 * w**4) / T
+    sdd = (60 * w - 180 * w**2 + 120 * w**3) / T**2
+    return s, sd, sdd
+
+
+def _task_inertia(q0s):
+    """Lambda(q0) = (J M^-1 J^T)^-1 (P, 2, 2) from Table 1's closed forms (angles from
+    the x axis): M11 = I1 + I2 + m1 c1^2 + m2 (l1^2 + c2^2 + 2 l1 c2 cos q2), M12 =
+    I2 + m2 (c2^2 + l1 c2 cos q2), M22 = I2 + m2 c2^2."""
+    m1, m2, c1, c2, i1, i2, l1, l2 = 1.93, 1.52, 0.165, 0.19, 0.0141, 0.0188, 0.33, 0.34
+    q1, q2 = q0s[:, 0], q0s[:, 1]
+    m11 = i1 + i2 + m1 * c1**2 + m2 * (l1**2 + c2**2 + 2 * l1 * c2 * np.cos(q2))
+    m12 = i2 + m2 * (c2**2 + l1 * c2 * np.cos(q2))
+    m22 = np.full_like(q2, i2 + m2 * c2**2)
+    M = np.stack([np.stack([m11, m12], -1), np.stack([m12, m22], -1)], -2)
+    s1, s12, k1, k12 = np.sin(q1), np.sin(q1 + q2), np.cos(q1), np.cos(q1 + q2)
+    J = np.stack(
+        [
+            np.stack([-l1 * s1 - l2 * s12, -l2 * s12], -1),
+            np.stack([l1 * k1 + l2 * k12, l2 * k12], -1),
+        ],
+        -2,
+    )
+    return np.linalg.inv(J @ np.linalg.solve(M, np.swapaxes(J, -1, -2)))
+
+
+def test_fields_equal_the_closed_form_of_the_clamped_primitive(arrays):
+    # With the limb held at x0, z = z0 = [y0, 0] and z_d^k = [y0 + d s, d s'], d = y_c - y0,
+    # so phi^k = s'' d + G (z0 - z_d^k) = [s'' I - G_p s - G_v s'] d (eq. (26), Table 4),
+    # with the stiffness -G_p and viscosity -G_v positive definite,
+    # and F = Lambda(q0) phi^k (no bias at rest, no gravity). Note 7's G(t) for Q = 0,
+    # R = I on y'' = v is -[6 / tau^2 I, 4 / tau I], tau = T - t (held below 0.01 T).
+    T, times = float(arrays["movement_time"]), arrays["times"]
+    d = arrays["convergence_point"] - arrays["positions"]  # (P, 2)
+    s, sd, sdd = (v[:, None, None] for v in _quintic(times, T))
+    eye = np.eye(2)
+    tau = np.maximum(T - times, 0.01 * T)[:, None, None]
+    gains = {
+        "constant": (
+            np.broadcast_to(-TABLE4_GAIN[:, :2], s.shape[:1] + (2, 2)),
+            np.broadcast_to(-TABLE4_GAIN[:, 2:], s.shape[:1] + (2, 2)),
+        ),
+        "terminal": (6 / tau**2 * eye, 4 / tau * eye),
+    }
+    lam = _task_inertia(arrays["q0"])
+    for gain, (stiffness, viscosity) in gains.items():
+        P = sdd * eye + stiffness * s + viscosity * sd  # (N, 2, 2)
+        phi = np.einsum("nij,pj->npi", P, d)
+        force = np.einsum("pij,npj->npi", lam, phi)
+        scale = np.abs(force).max(axis=(1, 2), keepdims=True) + 1e-300
+        atol = 1e-9 * np.abs(phi).max()
+        np.testing.assert_allclose(arrays[f"{gain}/phi"], phi, atol=atol, rtol=1e-7)
+        assert np.all(np.abs(arrays[f"{gain}/field"] - force) <= 1e-8 * scale), gain
+
+
+def test_terminal_field_keeps_its_direction_and_grows_until_the_hold(arrays):
+    # Isotropic G(t): F = c(t) Lambda(q0) d with c > 0, so it always points within
+    # 90 deg of Lambda d and its magnitude grows with 1 / (T - t)^2.
+    m = arrays["terminal/magnitude"]
+    off = np.arange(m.shape[1]) != int(arrays["centre_index"])
+    assert np.all(np.diff(m[:, off], axis=0) >= -1e-12 * m.max())
+    assert np.all(arrays["terminal/towards_fraction"][1:] == 1.0)
+    # The constant gain's field reverses somewhere in the second half (a(t) < 0 there).
+    assert arrays["constant/towards_fraction"].min() < 1.0
+
+
+def test_measure_helpers_on_synthetic_fields():
+    # Directions rotating by 0, 30, 90 deg: the largest pairwise change is 90.
+    angles = np.radians([0.0, 30.0, 90.0])
+    forces = np.stack([np.cos(angles), np.sin(angles)], -1)[:, None, :]
+    valid = np.ones((3, 1), bool)
+    np.testing.assert_allclose(pairwise_direction_change(forces, valid), [90.0])
+    valid[2] = False
+    np.testing.assert_allclose(pairwise_direction_change(forces, valid), [30.0])
+    # A linear field F = A (y - y_c) on a grid: the central differences recover A.
+    A = np.array([[-3.0, 1.0], [0.5, -2.0]])
+    xs = np.linspace(-1, 1, 5)
+    gx, gy = np.meshgrid(xs, xs)
+    positions = np.stack([gx.ravel(), gy.ravel()], -1)
+    field = (positions @ A.T)[None]
+    np.testing.assert_allclose(centre_jacobian(field, positions, 12)[0], A, atol=1e-12)
+    assert intervals(np.array([False, True, True, False, True]), np.linspace(0, 1, 5)) == (
+        "[0.25, 0.50] and [1.00, 1.00] T"
+    )
+    assert intervals(np.zeros(3, bool), np.linspace(0, 1, 3)) == "never"
+
+
+def test_inverse_kinematics_and_inputs_are_validated():
+    arm = plants.get("nori_frezza_arm")
+    l1, l2 = link_lengths(arm)
+    np.testing.assert_allclose((l1, l2), (0.33, 0.34), atol=1e-12)
+    q = elbow_inverse_kinematics(arm, [[-0.00707107, 0.47376154]])
+    np.testing.assert_allclose(q[0], (np.pi / 4, np.pi / 2), atol=1e-7)
+    with pytest.raises(ValueError, match="outside the open workspace"):
+        elbow_inverse_kinematics(arm, [[1.0, 0.0]])
+    with pytest.raises(ValueError, match="positions"):
+        elbow_inverse_kinematics(arm, [0.1, 0.4])
+    with pytest.raises(ValueError, match="convergence_point"):
+        spinal_primitive_sets((0.0, 0.45, 0.0), 0.5)
+    with pytest.raises(ValueError, match="n_grid must be odd"):
+        NFFig3(n_grid=4).run(ExperimentConfig(quick=False))
