@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from reachkit import plants
-from reachkit.benchmarks import primitives
+from reachkit.benchmarks import composition, primitives
 
 ENDPOINT_TOLERANCE = 1e-3  # m, the reaching experiments' invariant
 
@@ -92,17 +92,17 @@ def test_measure_reach_row(rows):
 
 
 def test_random_targets_lie_on_the_stated_radii(arm):
-    start = np.array([-0.007, 0.474])
-    targets = primitives.random_targets(start, 1000, seed=3)
-    radius = np.linalg.norm(targets - start, axis=-1)
+    reaches = primitives.centre_out(arm, 1000, seed=3)
+    radius = np.linalg.norm(reaches.targets - reaches.start, axis=-1)
     assert radius.min() >= primitives.RADII[0] and radius.max() <= primitives.RADII[1]
-    assert np.all(np.linalg.norm(targets, axis=-1) < arm.output_reach())
-    np.testing.assert_array_equal(targets, primitives.random_targets(start, 1000, seed=3))
+    assert np.all(np.linalg.norm(reaches.targets, axis=-1) < arm.output_reach())
+    again = primitives.centre_out(arm, 1000, seed=3).targets
+    np.testing.assert_array_equal(reaches.targets, again)
 
 
 def test_sizes_are_validated(arm):
     with pytest.raises(ValueError, match="count"):
-        primitives.random_targets(np.zeros(2), 0)
+        primitives.centre_out(arm, 0)
     with pytest.raises(ValueError, match="multiple of chunk"):
         primitives.reach_row(arm, reaches=10, chunk=3, reference_reaches=1)
     with pytest.raises(ValueError, match="reference_reaches"):
@@ -123,3 +123,45 @@ def test_report_prints_the_three_tables(rows):
     for title in ("synthesis and evaluation", "Primitive control step", "6 reaches"):
         assert title in text
     assert "nan" not in text.lower()
+
+
+# ---------------------------------------------------------------- composition benchmark
+
+
+@pytest.fixture(scope="module")
+def composition_rows():
+    return composition.measure(batches=(2,), steps=3, rounds=1)
+
+
+@pytest.mark.slow
+def test_composition_rows_time_the_same_trajectories(composition_rows):
+    rows = composition_rows
+    assert [(r.space, r.batch, r.steps) for r in rows] == [("joint", 2, 3), ("output", 2, 3)]
+    for r in rows:
+        for name, value in _timings(r).items():
+            if name != "gap":
+                assert math.isfinite(value) and value > 0, (r, name)
+        # The cascade and ComputedTorque compute the same operations: round-off at most.
+        assert r.gap <= 1e-14, r
+
+
+@pytest.mark.slow
+def test_composition_report_prints_the_ratios(composition_rows):
+    from rich.console import Console
+
+    from reachkit.benchmarks.runner import report_composition
+
+    console = Console(file=io.StringIO(), width=200)
+    report_composition(composition_rows, console)
+    text = console.file.getvalue()
+    assert "Composition: Cascade(MinimumJerkReference, ComputedTorqueTracker)" in text
+    assert "nan" not in text.lower()
+
+
+def test_composition_sizes_are_validated(arm):
+    with pytest.raises(ValueError, match="space must be one of"):
+        composition.reaches(arm, "cartesian", 2)
+    with pytest.raises(ValueError, match="batch must be a positive integer"):
+        composition.reaches(arm, "joint", 0)
+    with pytest.raises(ValueError, match="steps must be a positive integer"):
+        composition.row(arm, "joint", 2, steps=0)

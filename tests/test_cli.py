@@ -28,9 +28,12 @@ def test_models_lists_every_model_with_its_dimensions():
     assert "n=3" in result.output  # planar_family's default parameter
 
 
-def test_list_shows_the_demo():
+def test_list_shows_exactly_the_registered_experiments():
     result = invoke("list")
-    assert result.exit_code == 0 and "demo-nf-circle" in result.output
+    assert result.exit_code == 0, result.output
+    rows = [line.split("│") for line in result.output.splitlines() if line.startswith("│")]
+    listed = [row[1].strip() for row in rows if row[1].strip()]  # folded titles leave blanks
+    assert listed == experiments.ids() and "demo-nf-circle" in listed
 
 
 def test_run_demo_writes_checks_and_figures(tmp_path):
@@ -43,21 +46,6 @@ def test_run_demo_writes_checks_and_figures(tmp_path):
     assert "reaches per target" in result.output and "all invariants passed" in result.output
 
 
-EXPERIMENTS = {
-    "demo-nf-circle",
-    "nf-fig2",
-    "nf-fig3",
-    "nf-fig4-table5",
-    "nf-growth",
-    "nf-robustness",
-    "nf-timescale",
-}
-
-
-def test_every_experiment_is_registered_for_reproduce():
-    assert set(experiments.ids()) == EXPERIMENTS
-
-
 def test_reproduce_runs_every_registered_experiment(tmp_path, monkeypatch):
     # Each experiment's own test runs it; here two cheap ones stand for the registry.
     registry = experiments_base._REGISTRY
@@ -68,13 +56,17 @@ def test_reproduce_runs_every_registered_experiment(tmp_path, monkeypatch):
     assert "Summary" in result.output and "all invariants passed" in result.output
     for experiment_id in kept:
         assert (tmp_path / experiment_id / "checks.json").exists()
+        provenance = json.loads((tmp_path / experiment_id / "provenance.json").read_text())
+        assert provenance["experiment"] == experiment_id and provenance["options"]["quick"]
 
 
 @pytest.mark.slow
 def test_reproduce_runs_all_experiments(tmp_path):
     result = invoke("reproduce", "--quick", "--out", str(tmp_path))
     assert result.exit_code == 0, result.output
-    assert all((tmp_path / i / "checks.json").exists() for i in EXPERIMENTS)
+    for experiment_id in experiments.ids():
+        assert (tmp_path / experiment_id / "checks.json").exists()
+        assert (tmp_path / experiment_id / "provenance.json").exists()
 
 
 def test_run_unknown_experiment_exits_cleanly():

@@ -257,11 +257,15 @@ def run(
     quick: Annotated[bool, typer.Option(help="A CI-sized run.")] = False,
     out: Annotated[Path, typer.Option(help="Output folder (writes OUT/ID/).")] = DEFAULT_OUT,
 ) -> None:
-    """Run one experiment; the exit status is 1 when an invariant fails."""
+    """Run one experiment; the exit status is 1 when an invariant fails or a figure
+    cannot be written."""
     console = Console()
     outcome = _run_one(experiment_id, out, quick, console)
-    if not outcome.passed:
+    if outcome.failed_invariants:
         console.print(f"[bold red]{len(outcome.failed_invariants)} invariant(s) FAILED[/]")
+    if outcome.plot_error:
+        console.print("[bold red]figures FAILED[/] (checks.json and arrays.npz are written)")
+    if not outcome.passed:
         raise typer.Exit(1)
     console.print("[green]all invariants passed[/]")
 
@@ -271,7 +275,8 @@ def reproduce(
     quick: Annotated[bool, typer.Option(help="CI-sized runs.")] = False,
     out: Annotated[Path, typer.Option(help="Output folder (writes OUT/ID/).")] = DEFAULT_OUT,
 ) -> None:
-    """Run every registered experiment; the exit status is 1 when any invariant fails."""
+    """Run every registered experiment; the exit status is 1 when any invariant fails or
+    any figure cannot be written."""
     console = Console()
     ids = experiments.ids()
     columns = (SpinnerColumn(), "{task.description}", BarColumn(), MofNCompleteColumn())
@@ -285,9 +290,14 @@ def reproduce(
             outcomes.append(run_experiment(experiment_id, out, quick=quick, console=console))
             progress.advance(task)
     console.print(summary_table(outcomes))
-    failed = [o.id for o in outcomes if not o.passed]
-    if failed:
-        console.print(f"[bold red]invariants FAILED in: {escape(', '.join(failed))}[/]")
+    failed = {
+        "invariants": [o.id for o in outcomes if o.failed_invariants],
+        "figures": [o.id for o in outcomes if o.plot_error],
+    }
+    for what, ids_failed in failed.items():
+        if ids_failed:
+            console.print(f"[bold red]{what} FAILED in: {escape(', '.join(ids_failed))}[/]")
+    if not all(o.passed for o in outcomes):
         raise typer.Exit(1)
     console.print("[green]all invariants passed[/]")
 

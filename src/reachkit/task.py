@@ -105,3 +105,25 @@ def stack_tasks(tasks: list[Task]) -> Task:
         for f in ("targets", "switch_times", "velocities", "duration")
     ]
     return Task(*arrays, tasks[0].space)
+
+
+def stack_reaches(targets, duration: float, *, space: str = "output") -> Task:
+    """A batch of reaches to fixed targets (batch, d), each in `duration` seconds.
+
+    The task that `stack_tasks([Task.reach(t, duration) for t in targets])` builds,
+    made from the arrays at once: fast for large batches, and traceable (the
+    targets may be a jit argument).
+
+    Raises ValueError unless the targets are (batch, d) with batch >= 1.
+    """
+    targets = jnp.asarray(targets, jnp.float64)
+    if targets.ndim != 2 or targets.shape[0] == 0:
+        raise ValueError(f"targets must be (batch, d) with batch >= 1, got shape {targets.shape}")
+    batch, dim = targets.shape
+    return Task(
+        targets[:, None, :],
+        jnp.zeros((batch, 1)),
+        jnp.zeros((batch, 1, dim)),
+        jnp.full((batch,), duration, jnp.float64),
+        space,
+    )

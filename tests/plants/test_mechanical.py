@@ -30,6 +30,14 @@ class Pendulum(AbstractMechanicalPlant):
         return 1
 
     @property
+    def u_min(self):
+        return jnp.full(1, -jnp.inf)
+
+    @property
+    def u_max(self):
+        return jnp.full(1, jnp.inf)
+
+    @property
     def ny(self) -> int:
         return 2
 
@@ -111,18 +119,14 @@ def test_a_plant_that_is_not_mechanical_is_refused_by_name():
 def test_control_bounds_default_to_unbounded_and_are_declared_by_the_plant():
     arm = plants.get("nori_frezza_arm")
     assert np.all(np.isneginf(arm.u_min)) and np.all(np.isposinf(arm.u_max))
-    bounded = eqx.tree_at(
-        lambda c: (c.control_min, c.control_max), arm, (-jnp.ones(2), jnp.ones(2))
-    )
+    bounded = eqx.tree_at(lambda c: (c.u_min, c.u_max), arm, (-jnp.ones(2), jnp.ones(2)))
     np.testing.assert_allclose(bounded.clip_control(jnp.array([3.0, -0.5])), [1.0, -0.5])
     linear = LinearPlant(np.zeros((2, 2)), np.eye(2), u_min=0.0, u_max=[1.0, 2.0])
     np.testing.assert_allclose(linear.u_min, [0.0, 0.0])
     np.testing.assert_allclose(linear.clip_control(jnp.array([-1.0, 5.0])), [0.0, 2.0])
     # Bounds are traced leaves: a vmap over them needs no new plant class.
     clipped = jax.vmap(
-        lambda hi: eqx.tree_at(lambda p: p.control_max, linear, hi).clip_control(
-            jnp.array([5.0, 5.0])
-        )
+        lambda hi: eqx.tree_at(lambda p: p.u_max, linear, hi).clip_control(jnp.array([5.0, 5.0]))
     )(jnp.array([[1.0, 1.0], [3.0, 4.0]]))
     np.testing.assert_allclose(clipped, [[1.0, 1.0], [3.0, 4.0]])
 

@@ -1,5 +1,7 @@
 """Rollouts: integrator accuracy and order, control noise, force pulses, batches, errors."""
 
+import logging
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -9,7 +11,7 @@ from scipy.linalg import expm
 import reachkit  # noqa: F401  (enables float64)
 from reachkit.control import ConstantControl, JointPD
 from reachkit.plants import KinematicPlant, LinearPlant, get
-from reachkit.sim import ForcePulse, Trajectory, simulate, simulate_batch, stack_tasks
+from reachkit.sim import ForcePulse, Trajectory, rk4_step, simulate, simulate_batch, stack_tasks
 from reachkit.task import Task
 
 
@@ -135,17 +137,18 @@ INTEGRATOR3 = LinearPlant(np.zeros((3, 3)), np.eye(3))  # x' = u
 NOISE_STEPS, SIGMA = 4000, 0.2  # one compiled noisy rollout, reused by every noise test
 
 
+def open_loop(plant, steps, *, dt=0.01, **options):
+    """`steps` steps of the constant control U on a plant x' = u (3 states) from 0."""
+    return simulate(plant, constant(U), np.zeros(3), ignored(plant), dt, steps, **options)
+
+
+def step_noise(key, steps):
+    """The simulator's noise samples: eps_k = normal(fold_in(key, k)), (steps, 3)."""
+    return np.stack([jax.random.normal(jax.random.fold_in(key, k), (3,)) for k in range(steps)])
+
+
 def noisy(key, noise=SIGMA):
-    return simulate(
-        INTEGRATOR3,
-        constant(U),
-        np.zeros(3),
-        ignored(INTEGRATOR3),
-        0.01,
-        NOISE_STEPS,
-        noise=noise,
-        key=key,
-    )
+    return open_loop(INTEGRATOR3, NOISE_STEPS, noise=noise, key=key)
 
 
 def test_control_noise_is_multiplicative_with_the_given_standard_deviation():
@@ -173,7 +176,7 @@ def test_control_noise_is_reproducible_from_its_key():
 
 
 def test_zero_noise_applies_the_control_exactly():
-    traj = simulate(INTEGRATOR3, constant(U), np.zeros(3), ignored(INTEGRATOR3), 0.01, NOISE_STEPS)
+    traj = open_loop(INTEGRATOR3, NOISE_STEPS)
     np.testing.assert_array_equal(traj.controls, np.tile(U, (NOISE_STEPS, 1)))
     # A key with zero noise changes nothing.
     keyed = noisy(jax.random.key(3), noise=0.0)
@@ -203,6 +206,144 @@ def test_noise_needs_a_key_and_a_non_negative_level():
         )
     with pytest.raises(ValueError, match="noise must be a non-negative"):
         simulate(INTEGRATOR3, constant(U), np.zeros(3), ignored(INTEGRATOR3), 0.01, 5, noise=np.nan)
+
+
+@pytest.mark.parametrize("run", [simulate, simulate_batch], ids=["simulate", "simulate_batch"])
+@pytest.mark.parametrize("noise", [0.1, jnp.asarray(0.1)], ids=["float", "jax-scalar"])
+def test_noise_without_a_key_is_an_error_on_both_paths(run, noise):
+    x0 = np.zeros(3) if run is simulate else np.zeros((2, 3))
+    with pytest.raises(ValueError, match="control noise needs a PRNG key"):
+        run(INTEGRATOR3, constant(U), x0, ignored(INTEGRATOR3), 0.01, 5, noise=noise)
+
+
+@pytest.mark.parametrize(
+    "key, match",
+    [
+        (np.zeros(2, np.uint32), "key must be one PRNG key"),
+        (jax.random.split(jax.random.key(0), 2), "key must be one PRNG key"),
+        (0, "key must be one PRNG key"),
+    ],
+    ids=["raw-uint32", "two-keys", "int"],
+)
+def test_key_must_be_one_typed_prng_key(key, match):
+    with pytest.raises(TypeError, match=match):
+        open_loop(INTEGRATOR3, 5, key=key)
+
+
+# ---------------------------------------------------------------- traced dt and noise
+
+TRACED_STEPS = 7  # used by no other rollout of this module: its first call must compile
+
+
+def compilations(caplog, name, run):
+    """How many times `run()` compiles the jitted function `name` (JAX's compile log)."""
+    caplog.clear()
+    with caplog.at_level(logging.WARNING, logger="jax"), jax.log_compiles():
+        run()
+    return sum("Compiling" in r.getMessage() and name in r.getMessage() for r in caplog.records)
+
+
+def test_new_dt_and_noise_do_not_recompile(caplog):
+    """dt and noise are traced (floats and JAX scalars alike): three rollouts with
+    different values compile once, and each uses its own dt and noise: x' = u held
+    over each step gives x_k = dt cumsum(u), u = U (1 + noise eps_k)."""
+    key = jax.random.key(4)
+    runs = [(0.01, 0.1), (0.02, 0.3), (jnp.asarray(0.005), jnp.asarray(0.0))]
+    trajectories = []
+
+    def run():
+        for dt, noise in runs:
+            trajectories.append(open_loop(INTEGRATOR3, TRACED_STEPS, dt=dt, noise=noise, key=key))
+
+    assert compilations(caplog, "_rollout_trajectory", run) == 1
+    eps = step_noise(key, TRACED_STEPS)
+    for (dt, noise), traj in zip(runs, trajectories, strict=True):
+        controls = U * (1 + float(noise) * eps)
+        # eps to round-off: the sampler runs in another XLA fusion here.
+        np.testing.assert_allclose(traj.controls, controls, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(traj.times, float(dt) * np.arange(8), rtol=1e-15)
+        expected = float(dt) * np.cumsum(controls, axis=0)
+        np.testing.assert_allclose(traj.states[1:], expected, rtol=1e-13, atol=1e-15)
+    np.testing.assert_array_equal(trajectories[2].controls, np.tile(U, (7, 1)))
+
+
+def test_new_dt_does_not_recompile_a_batch(caplog):
+    x0 = np.zeros((2, 3))
+    finals = []
+
+    def run():
+        for dt in (0.01, jnp.asarray(0.03)):
+            traj = simulate_batch(
+                INTEGRATOR3, constant(U), x0, ignored(INTEGRATOR3), dt, TRACED_STEPS
+            )
+            finals.append(traj.states[:, -1])
+
+    assert compilations(caplog, "_batch_rollout", run) == 1
+    for dt, final in zip((0.01, 0.03), finals, strict=True):
+        np.testing.assert_allclose(final, np.tile(TRACED_STEPS * dt * U, (2, 1)), rtol=1e-13)
+
+
+def test_rk4_step_is_the_same_whether_dt_is_traced_or_not():
+    """The RK4 weights dt / 6 are a true division in both cases (bit for bit)."""
+    A = jnp.asarray(A_OSC)
+
+    def f(x, t):
+        return A @ x + jnp.sin(t)
+
+    x = jnp.asarray(X0)
+    for dt in (0.0123, 0.007, 0.1):
+        static = jax.jit(lambda x, dt=dt: rk4_step(f, x, 0.3, dt))(x)
+        traced = jax.jit(lambda x, dt: rk4_step(f, x, 0.3, dt))(x, jnp.asarray(dt))
+        np.testing.assert_array_equal(static, traced)
+
+
+# ---------------------------------------------------------------- control bounds
+
+U_MIN, U_MAX = -1.0, np.array([0.5, 2.0, 2.0])
+BOUNDED3 = LinearPlant(np.zeros((3, 3)), np.eye(3), u_min=U_MIN, u_max=U_MAX)  # x' = u
+
+
+def test_saturated_constant_input_on_an_integrator():
+    """u = U = [1, -2, 0.5] on x' = clip(u), bounds [-1, 0.5|2|2]: the applied control
+    is [0.5, -1, 0.5] and x(t) = t [0.5, -1, 0.5] (every integrator is exact for a
+    constant rate: round-off only)."""
+    applied = np.array([0.5, -1.0, 0.5])
+    traj = open_loop(BOUNDED3, TRACED_STEPS)
+    np.testing.assert_array_equal(traj.controls, np.tile(applied, (TRACED_STEPS, 1)))
+    np.testing.assert_allclose(traj.states, np.outer(traj.times, applied), rtol=1e-13, atol=0)
+
+
+def test_saturated_double_integrator_matches_the_parabola():
+    """q'' = clip(3) = 1 from (q0, v0): q = q0 + v0 t + t^2 / 2, v = v0 + t. RK4 is exact
+    for this quadratic (round-off only)."""
+    plant = LinearPlant([[0.0, 1.0], [0.0, 0.0]], [[0.0], [1.0]], n_position=1, u_max=1.0)
+    traj = simulate(plant, constant(3.0), X0, ignored(plant), DT, STEPS)
+    t = np.asarray(traj.times)
+    exact = np.stack([X0[0] + X0[1] * t + 0.5 * t**2, X0[1] + t], axis=-1)
+    np.testing.assert_allclose(traj.states, exact, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(traj.controls, np.ones((STEPS, 1)))
+
+
+def test_noise_comes_before_the_clip():
+    """The recorded control is clip(U (1 + noise eps_k)) with eps_k from fold_in(key, k):
+    large noise pushes some samples past the bounds, and they are clipped."""
+    key, sigma = jax.random.key(9), 2.0
+    traj = open_loop(BOUNDED3, TRACED_STEPS, noise=sigma, key=key)
+    eps = step_noise(key, TRACED_STEPS)
+    noisy = U * (1 + sigma * eps)
+    # eps to round-off: the sampler runs in another XLA fusion here (|U sigma eps| < 20).
+    np.testing.assert_allclose(traj.controls, np.clip(noisy, U_MIN, U_MAX), rtol=0, atol=1e-14)
+    assert np.any(noisy > U_MAX) and np.any(noisy < U_MIN)
+    np.testing.assert_allclose(
+        traj.states[1:], 0.01 * np.cumsum(traj.controls, axis=0), rtol=1e-13, atol=1e-15
+    )
+
+
+def test_a_batch_clips_every_rollout():
+    traj = simulate_batch(
+        BOUNDED3, constant(U), np.zeros((2, 3)), ignored(BOUNDED3), 0.01, TRACED_STEPS
+    )
+    np.testing.assert_array_equal(traj.controls, np.tile([0.5, -1.0, 0.5], (2, TRACED_STEPS, 1)))
 
 
 # ---------------------------------------------------------------- force pulses
@@ -444,6 +585,17 @@ def test_batch_errors():
         ({"dt": 0.0}, "dt must be a positive number"),
         ({"dt": -0.01}, "dt must be a positive number"),
         ({"dt": "0.01"}, "dt must be a positive number"),
+        ({"dt": np.inf}, "dt must be a positive number"),
+        ({"dt": True}, "dt must be a positive number"),
+        ({"dt": jnp.asarray(0.0)}, "dt must be a positive number"),
+        ({"dt": jnp.asarray(-0.01)}, "dt must be a positive number"),
+        ({"dt": jnp.asarray(np.nan)}, "dt must be a positive number"),
+        ({"dt": jnp.array([0.01, 0.02])}, "dt must be a positive number"),
+        ({"dt": np.complex128(0.01)}, "dt must be a positive number"),
+        ({"noise": jnp.asarray(-0.1)}, "noise must be a non-negative"),
+        ({"noise": jnp.asarray(np.inf)}, "noise must be a non-negative"),
+        ({"noise": jnp.zeros(3)}, "noise must be a non-negative"),
+        ({"noise": "0.1"}, "noise must be a non-negative"),
         ({"steps": 0}, "steps must be a positive integer"),
         ({"steps": -3}, "steps must be a positive integer"),
         ({"steps": 5.0}, "steps must be a positive integer"),
@@ -451,7 +603,7 @@ def test_batch_errors():
     ],
 )
 def test_simulate_validates_its_arguments(kwargs, match):
-    args = {"x0": X0, "dt": 0.01, "steps": 5, "integrator": "rk4"}
+    args = {"x0": X0, "dt": 0.01, "steps": 5, "integrator": "rk4", "noise": 0.0}
     args.update(kwargs)
     with pytest.raises(ValueError, match=match):
         simulate(
@@ -462,6 +614,8 @@ def test_simulate_validates_its_arguments(kwargs, match):
             args["dt"],
             args["steps"],
             integrator=args["integrator"],
+            noise=args["noise"],
+            key=jax.random.key(0),
         )
 
 

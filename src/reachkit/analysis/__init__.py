@@ -1,8 +1,16 @@
 """Metrics and derived quantities of trajectories and postures.
 
 Every function is pure ``jax.numpy``: it jits, and a batch is ``jax.vmap(fn)``.
+The measures of a sampled force field (`fields`: direction change, angle to the
+convergence point, its Jacobian there) work on NumPy arrays.
 """
 
+from .fields import angle_to_convergence_point as angle_to_convergence_point
+from .fields import centre_jacobian as centre_jacobian
+from .fields import field_over_grid as field_over_grid
+from .fields import operational_space_field as operational_space_field
+from .fields import pairwise_direction_change as pairwise_direction_change
+from .fields import primitive_field as primitive_field
 from .kinematics import jacobian_condition as jacobian_condition
 from .kinematics import joint_limit_margin as joint_limit_margin
 from .trajectory import VelocityProfile as VelocityProfile

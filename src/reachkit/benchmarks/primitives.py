@@ -26,8 +26,9 @@ step and a batch of reaches, each against a reference run in the same process.
   are left out of every simulated number here, JointPD's included.
 - reaches: 100,000 reaches of the arm (10,000 with `--quick`), vmapped rollouts
   with `simulate_batch` from the nf-fig2 start state (q0 = (pi/4, pi/2) rad, at
-  rest) to targets at random directions and radii 5-15 cm, T = 0.5 s, dt = 1 ms,
-  RK4, `TaskPrimitiveController` with Table 4's primitives. A full trajectory of
+  rest) to targets at random directions and radii 5-15 cm (`centre_out`, a
+  `reachkit.tasks.CentreOut`), T = 0.5 s, dt = 1 ms, RK4, `TaskPrimitiveController`
+  with Table 4's primitives. A full trajectory of
   100,000 x 500 steps does not fit comfortably in memory, so the batch runs in
   chunks (10 x 10,000) and keeps only the endpoint errors |y(T) - y_f|.
   Reference: the same control law as a plain loop (NumPy for the law, Pinocchio
@@ -66,6 +67,8 @@ from ..control.primitives.task_primitives import TaskPrimitiveController
 from ..plants import Chain
 from ..plants.urdf import to_pinocchio
 from ..sim import Task, simulate_batch
+from ..task import stack_reaches
+from ..tasks import CentreOut
 from .timing import best_time
 
 MOVEMENT_TIME = 0.5  # s, T of every primitive set (nf-fig2's)
@@ -120,34 +123,10 @@ class Rows:
     reaches: ReachRow
 
 
-def start_state(arm: Chain) -> jnp.ndarray:
-    """x0 = [q0, 0] (4,), the nf-fig2 start at rest."""
-    return jnp.concatenate([jnp.asarray(Q0, jnp.float64), jnp.zeros(arm.nq)])
-
-
-def random_targets(start: np.ndarray, count: int, seed: int = 0) -> np.ndarray:
-    """`count` targets (count, 2) [m] at uniform random directions and radii in RADII
-    around the hand's start position `start` (2,)."""
-    if not (isinstance(count, int | np.integer) and count >= 1):
-        raise ValueError(f"count must be a positive integer, got {count!r}")
-    rng = np.random.default_rng(seed)
-    angle = rng.uniform(0.0, 2 * np.pi, count)
-    radius = rng.uniform(*RADII, count)
-    return np.asarray(start) + radius[:, None] * np.stack([np.cos(angle), np.sin(angle)], -1)
-
-
-def reach_tasks(targets: np.ndarray, T: float = MOVEMENT_TIME) -> Task:
-    """A batch of output-space reaches (one segment each), built without stacking
-    one `Task` per target."""
-    targets = jnp.asarray(targets, jnp.float64)
-    batch = targets.shape[0]
-    return Task(
-        targets[:, None, :],
-        jnp.zeros((batch, 1)),
-        jnp.zeros((batch, 1, targets.shape[1])),
-        jnp.full((batch,), T),
-        "output",
-    )
+def centre_out(arm: Chain, count: int = 1, seed: int = 0) -> CentreOut:
+    """The benchmark's reaches: `count` targets at uniform random directions and radii
+    in RADII around the hand at the nf-fig2 start (q0 = Q0 at rest), T = MOVEMENT_TIME."""
+    return CentreOut.random(arm, Q0, count, RADII, MOVEMENT_TIME, seed=seed)
 
 
 # --- synthesis --------------------------------------------------------------------
@@ -204,7 +183,7 @@ def _evaluation(primitives, x0: jnp.ndarray, arm: Chain):
 
 def synthesis_rows(arm: Chain, T: float = MOVEMENT_TIME) -> list[SynthesisRow]:
     rows = []
-    x0 = start_state(arm)
+    x0 = centre_out(arm).start_state
     t = jnp.asarray(0.3 * T)
     for name, build in primitive_builders(arm, T).items():
         build()  # compiles the matrix exponential for this shape, once per process
@@ -263,7 +242,7 @@ def step_rows(
     arm: Chain, batches: tuple[int, ...], steps: int = STEPS, T: float = MOVEMENT_TIME
 ) -> list[StepRow]:
     q0 = jnp.asarray(Q0, jnp.float64)
-    hand = np.asarray(arm.output(start_state(arm)))
+    hand = centre_out(arm).start
     controllers = {
         "ChainPrimitives (feedback)": (
             ChainPrimitives(arm, T, feedback=CHAIN_GAIN),
@@ -301,12 +280,12 @@ def final_outputs(arm: Chain, batch: int, T: float = MOVEMENT_TIME, dt: float = 
     so the trajectories are never returned (controls and outputs are dropped).
     The targets must lie inside the workspace (not checked under `jit`)."""
     controller = TaskPrimitiveController(arm, table4_primitives(T))
-    x0 = jnp.tile(start_state(arm), (batch, 1))
+    x0 = jnp.tile(centre_out(arm).start_state, (batch, 1))
     steps = round(T / dt)
 
     @jax.jit
     def run(targets):
-        trajectory = simulate_batch(arm, controller, x0, reach_tasks(targets, T), dt, steps)
+        trajectory = simulate_batch(arm, controller, x0, stack_reaches(targets, T), dt, steps)
         return trajectory.outputs[:, -1]
 
     return run
@@ -333,7 +312,7 @@ def reference_reach(
     data = model.createData()
     axes = list(arm.task_axes)
     frame_ref = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-    x = np.asarray(start_state(arm))
+    x = np.asarray(centre_out(arm).start_state)
     m = arm.nq
     zero = np.zeros(m)
     G = np.asarray(TABLE4_GAIN)
@@ -372,10 +351,7 @@ def reach_row(arm: Chain, reaches: int, chunk: int, reference_reaches: int) -> R
             f"reference_reaches must be an integer in [1, chunk = {chunk}], "
             f"got {reference_reaches!r}"
         )
-    start = np.asarray(arm.output(start_state(arm)))
-    targets = random_targets(start, reaches)
-    if np.any(np.linalg.norm(targets, axis=-1) >= arm.output_reach()):
-        raise ValueError(f"targets outside the workspace ({arm.output_reach():.3g} m)")
+    targets = centre_out(arm, reaches).targets
     run = final_outputs(arm, chunk)
     errors, times, first_final = [], [], None
     for c in range(reaches // chunk):

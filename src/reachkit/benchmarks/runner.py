@@ -10,7 +10,7 @@ from rich.table import Table
 
 import reachkit  # noqa: F401  (float64)
 
-from . import dynamics, primitives
+from . import composition, dynamics, primitives
 
 
 def _us(seconds: float) -> str:
@@ -150,6 +150,30 @@ def report_primitives(rows: primitives.Rows, console: Console) -> None:
     console.print(reaches)
 
 
+def report_composition(rows: list[composition.Row], console: Console) -> None:
+    table = Table(
+        title="Composition: Cascade(MinimumJerkReference, ComputedTorqueTracker) against "
+        "ComputedTorque, per state and step (microseconds, Table 1 arm, dt = 1 ms, RK4)"
+    )
+    for column in ("space", "batch", "steps", "cascade", "ComputedTorque", "ratio", "max |dx_T|"):
+        table.add_column(column, justify="right")
+    for r in rows:
+        table.add_row(
+            r.space,
+            str(r.batch),
+            str(r.steps),
+            _us(r.cascade),
+            _us(r.direct),
+            f"{r.cascade / r.direct:.2f}",
+            f"{r.gap:.2g}",
+        )
+    console.print(table)
+    console.print(
+        "ratio 1: the composition costs nothing; max |dx_T|: the largest difference of "
+        "the two controllers' final states (the same trajectories to round-off)"
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="reachkit bench", description=__doc__)
     parser.add_argument("--quick", action="store_true", help="fewer chain sizes, smaller batches")
@@ -157,4 +181,5 @@ def main(argv: list[str] | None = None) -> int:
     console = Console()
     report_dynamics(dynamics.measure(quick=args.quick), console)
     report_primitives(primitives.measure(quick=args.quick), console)
+    report_composition(composition.measure(quick=args.quick), console)
     return 0

@@ -11,12 +11,14 @@ one; the report (`reachkit.report.run_experiment`) runs it and writes its output
 import importlib
 import pkgutil
 
+from .base import COMPARISONS as COMPARISONS
 from .base import KINDS as KINDS
 from .base import Check as Check
 from .base import Experiment as Experiment
 from .base import ExperimentConfig as ExperimentConfig
 from .base import Result as Result
 from .base import Table as Table
+from .base import count_check as count_check
 from .base import get as get
 from .base import ids as ids
 from .base import invariant as invariant

@@ -10,14 +10,17 @@ as it is to ``arrays.npz``. Its checks are of two kinds:
   measure, with a note on why they differ when they do; an unreproduced seed
   claim is reported, never hidden, and never gates the exit code.
 
-Experiments are registered by id (`register`, `get`, `ids`), as models are by
-name in `reachkit.plants`.
+A check measures one number and decides it by a comparison with its tolerance
+(`COMPARISONS`); its `passed` is computed, never given. Experiments are
+registered by id (`register`, `get`, `ids`), as models are by name in
+`reachkit.plants`.
 """
 
 from __future__ import annotations
 
 import abc
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import ClassVar
 
@@ -26,6 +29,11 @@ import numpy as np
 #: The kinds of a check.
 KINDS = ("invariant", "seed")
 
+#: How a check decides: measured <= tolerance (a bound), measured >= tolerance,
+#: |measured - expected| <= tolerance, and low <= measured <= high for a
+#: tolerance (low, high).
+COMPARISONS = ("<=", ">=", "==", "in range")
+
 #: An experiment's result: named arrays (scalars as 0-d arrays), saved to arrays.npz.
 Result = dict[str, np.ndarray]
 
@@ -33,62 +41,154 @@ Result = dict[str, np.ndarray]
 Table = dict[str, np.ndarray]
 
 
+def _number(value, what: str) -> float:
+    """A real scalar (Python, NumPy or JAX; booleans and integers count) as a float.
+
+    Raises TypeError for text, None, arrays of more than one element and complex numbers.
+    """
+    array = np.asarray(value) if not isinstance(value, str | bytes) else None
+    if array is None or array.ndim != 0 or array.dtype.kind not in "biuf":
+        raise TypeError(
+            f"a check's {what} must be a real number, got {type(value).__name__} {value!r}"
+        )
+    return float(array)
+
+
+def _defined(value: float, what: str) -> float:
+    """`value`, which must not be NaN (infinite bounds are allowed)."""
+    if math.isnan(value):
+        raise ValueError(f"a check's {what} must not be NaN")
+    return value
+
+
 @dataclass(frozen=True)
 class Check:
-    """One claim of an experiment beside what was measured.
+    """One claim of an experiment: a measured number decided by a comparison.
 
     name: a short label. kind: "invariant" or "seed". claim: what is required or
-    claimed, with units (e.g. "endpoint error < 1 mm", or the seed's printed
-    value). measured: the measured value (a number or a short text). tolerance:
-    the bound or allowed difference, in the units of `measured` (None when the
-    claim is qualitative). passed: whether the claim holds. note: for seed
-    checks, why ours differs when it does; any remark otherwise.
+    claimed, with units (e.g. "largest |y(T) - target| < 1 mm", or the seed's
+    printed statement). measured: the measured number, in the units of the name
+    or claim (a count for a qualitative claim, e.g. the rollouts that stayed
+    finite). comparison: one of `COMPARISONS`. tolerance: the bound ("<=",
+    ">="), the allowed |measured - expected| ("=="), or the pair (low, high)
+    ("in range"). expected: the value that "==" compares with; None for the
+    other comparisons. note: for seed checks, why ours differs when it does; any
+    remark otherwise (a readable account of what was measured).
+
+    `passed` is computed from measured, comparison, tolerance and expected; a
+    NaN measurement never passes. Raises TypeError for a measured value, bound
+    or expected value that is not a real number, ValueError for an unknown kind
+    or comparison, a NaN bound, a negative "==" tolerance, a range with
+    low > high, or an expected value given without "==" (or missing with it).
     """
 
     name: str
     kind: str
     claim: str
-    measured: float | str
-    tolerance: float | str | None
-    passed: bool
+    measured: float
+    comparison: str
+    tolerance: float | tuple[float, float]
+    expected: float | None = None
     note: str = ""
+    passed: bool = field(init=False)
 
     def __post_init__(self):
         if self.kind not in KINDS:
             raise ValueError(f"check kind must be one of {KINDS}, got {self.kind!r}")
+        if self.comparison not in COMPARISONS:
+            raise ValueError(
+                f"check comparison must be one of {COMPARISONS}, got {self.comparison!r}"
+            )
+        set_field = object.__setattr__
+        set_field(self, "measured", _number(self.measured, "measured value"))
+        set_field(self, "tolerance", self._checked_tolerance())
+        set_field(self, "expected", self._checked_expected())
+        set_field(self, "passed", self._decide())
 
+    def _checked_tolerance(self) -> float | tuple[float, float]:
+        if self.comparison == "in range":
+            bounds = self.tolerance
+            if isinstance(bounds, str) or np.shape(bounds) != (2,):
+                raise ValueError(
+                    f"an 'in range' check needs a tolerance (low, high), got {bounds!r}"
+                )
+            low, high = (_defined(_number(b, "range bound"), "range bound") for b in bounds)
+            if low > high:
+                raise ValueError(f"an 'in range' check needs low <= high, got ({low}, {high})")
+            return (low, high)
+        tolerance = _defined(_number(self.tolerance, "tolerance"), "tolerance")
+        if self.comparison == "==" and not tolerance >= 0:
+            raise ValueError(f"an '==' check needs a tolerance >= 0, got {tolerance}")
+        return tolerance
 
-def _plain(value: float | str | None) -> float | str | None:
-    """A NumPy or JAX scalar as a Python float; text and None unchanged."""
-    return value if value is None or isinstance(value, str) else float(value)
+    def _checked_expected(self) -> float | None:
+        if self.comparison != "==":
+            if self.expected is not None:
+                raise ValueError(
+                    f"only an '==' check has an expected value; a {self.comparison!r} check "
+                    f"got expected = {self.expected!r}"
+                )
+            return None
+        if self.expected is None:
+            raise ValueError("an '==' check needs the expected value it compares with")
+        return _defined(_number(self.expected, "expected value"), "expected value")
+
+    def _decide(self) -> bool:
+        measured = self.measured
+        if self.comparison == "<=":
+            return measured <= self.tolerance
+        if self.comparison == ">=":
+            return measured >= self.tolerance
+        if self.comparison == "==":
+            return abs(measured - self.expected) <= self.tolerance
+        low, high = self.tolerance
+        return low <= measured <= high
 
 
 def invariant(
     name: str,
     claim: str,
-    measured: float | str,
-    tolerance: float | str | None,
-    passed: bool,
+    measured: float,
+    comparison: str,
+    tolerance: float | tuple[float, float],
+    *,
+    expected: float | None = None,
     note: str = "",
 ) -> Check:
-    """A check that our implementation must pass (it gates the exit code)."""
-    return Check(name, "invariant", claim, _plain(measured), _plain(tolerance), bool(passed), note)
+    """A check that our implementation must pass (it gates the exit code).
+
+    E.g. ``invariant("endpoint error [mm]", "largest error < 1 mm", error, "<=", 1.0)``
+    or ``invariant("finite states", claim, n_finite, "==", 0, expected=n_rollouts)``.
+    """
+    return Check(name, "invariant", claim, measured, comparison, tolerance, expected, note)
 
 
 def seed(
     name: str,
     claim: str,
-    measured: float | str,
-    tolerance: float | str | None,
-    passed: bool,
+    measured: float,
+    comparison: str,
+    tolerance: float | tuple[float, float],
+    *,
+    expected: float | None = None,
     note: str = "",
 ) -> Check:
     """The seed's claim (`claim`, e.g. its printed value) beside our measurement.
 
-    `passed` says whether we reproduce it within `tolerance`; `note` says why we
-    do not when we do not.
+    The comparison decides whether we reproduce it; `note` says why we do not
+    when we do not. Arguments as `invariant`.
     """
-    return Check(name, "seed", claim, _plain(measured), _plain(tolerance), bool(passed), note)
+    return Check(name, "seed", claim, measured, comparison, tolerance, expected, note)
+
+
+def count_check(kind: str, name: str, claim: str, flags, *, note: str = "") -> Check:
+    """A check that every one of `flags` (booleans, any shape) holds: it measures the
+    count of True flags and compares it with their number ("==" within 0).
+
+    For qualitative claims ("every rollout is finite", "each profile has one peak").
+    """
+    flags = np.asarray(flags, dtype=bool)
+    return Check(name, kind, claim, int(flags.sum()), "==", 0, flags.size, note)
 
 
 @dataclass(frozen=True)

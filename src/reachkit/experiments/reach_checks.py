@@ -6,46 +6,49 @@ import numpy as np
 from jax import Array
 
 from .. import analysis
-from .base import Check, invariant
+from .base import Check, count_check, invariant
 
 ENDPOINT_TOLERANCE = 1e-3  # m
 STRAIGHTNESS_TOLERANCE = 0.01  # max deviation / straight-segment length
 
 
 def finite_check(
-    finite: np.ndarray, claim: str = "every state of every rollout is finite"
+    finite: np.ndarray,
+    claim: str = "every state of every rollout is finite",
+    name: str = "finite states",
 ) -> Check:
-    """Every flag of `finite` (per rollout or per step, `Trajectory.finite`) is True."""
-    finite = np.asarray(finite, dtype=bool)
-    measured = f"{int(finite.sum())}/{finite.size} finite"
-    return invariant("finite states", claim, measured, None, bool(finite.all()))
+    """Every flag of `finite` (per rollout or per step, `Trajectory.finite`, or per
+    array) is True: the count of True flags equals their number."""
+    size = np.size(finite)
+    return count_check("invariant", name, claim, finite, note=f"finite flags out of {size}")
 
 
 def endpoint_check(name: str, errors: np.ndarray) -> Check:
-    """The largest endpoint error [m] of a batch of reaches is below 1 mm."""
+    """The largest endpoint error [m] of a batch of reaches is at most 1 mm."""
     error_mm = 1e3 * float(np.max(errors))
-    tolerance_mm = 1e3 * ENDPOINT_TOLERANCE
     return invariant(
-        name, "largest |y(T) - target| < 1 mm", error_mm, tolerance_mm, error_mm < tolerance_mm
+        name, "largest |y(T) - target| <= 1 mm", error_mm, "<=", 1e3 * ENDPOINT_TOLERANCE
     )
 
 
 def straightness_check(name: str, straightness: np.ndarray) -> Check:
-    """The largest straightness (deviation / path length) of a batch is below 1%."""
+    """The largest straightness (deviation / path length) of a batch is at most 1%."""
     percent = 100 * float(np.max(straightness))
-    tolerance = 100 * STRAIGHTNESS_TOLERANCE
-    claim = "largest deviation from the straight segment < 1% of its length"
-    return invariant(name, claim, percent, tolerance, percent < tolerance)
+    claim = "largest deviation from the straight segment <= 1% of its length"
+    return invariant(name, claim, percent, "<=", 100 * STRAIGHTNESS_TOLERANCE)
 
 
 def single_peak_check(name: str, peak_counts: np.ndarray) -> Check:
-    """Every tangential-velocity profile of a batch has exactly one peak."""
-    return invariant(
+    """Every tangential-velocity profile of a batch has exactly one peak: the count of
+    single-peaked profiles equals the number of profiles."""
+    peak_counts = np.asarray(peak_counts)
+    return count_check(
+        "invariant",
         name,
         "each tangential-velocity profile has one peak",
-        "peak counts " + ", ".join(str(int(p)) for p in peak_counts),
-        "1 each",
-        bool(np.all(np.asarray(peak_counts) == 1)),
+        peak_counts == 1,
+        note=f"single-peaked profiles out of {peak_counts.size}; peak counts "
+        + ", ".join(str(int(p)) for p in peak_counts),
     )
 
 

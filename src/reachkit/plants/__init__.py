@@ -14,9 +14,12 @@ from ._plant import AbstractPlant as AbstractPlant
 from ._plant import plant_name as plant_name
 from .chain import Chain as Chain
 from .chain import planar_chain as planar_chain
+from .inverse_kinematics import elbow_inverse_kinematics as elbow_inverse_kinematics
+from .inverse_kinematics import link_lengths as link_lengths
 from .linear import KinematicPlant as KinematicPlant
 from .linear import LinearPlant as LinearPlant
 from .linear import double_integrator as double_integrator
+from .mismatch import scaled_inertia as scaled_inertia
 from .models import hoap2_arm as hoap2_arm
 from .models import nori_frezza_arm as nori_frezza_arm
 from .models import planar_family as planar_family

@@ -1,12 +1,11 @@
 """The plant interface: x' = a(x) + B(x) u, with a task output y = h(x)."""
 
-from __future__ import annotations
-
 import abc
 
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
+from equinox import AbstractVar
 from jax import Array
 
 from .._validate import is_concrete
@@ -23,11 +22,14 @@ class AbstractPlant(eqx.Module):
     semi-implicit Euler integrator updates the other states first and then the
     positions with the new values. Plants without such structure leave it at 0.
 
-    Control bounds: `u_min` and `u_max` (nu,), unbounded (-inf, +inf) unless the
-    plant declares them in fields `control_min` and `control_max` (e.g. muscle
-    activations in [0, 1]; build them with `control_bounds`). The simulator
-    applies `clip_control` to every control; controllers and optimizers read them.
+    Control bounds: every plant declares `u_min` and `u_max` (nu,), as fields (built
+    with `control_bounds`, unbounded -inf and +inf by default; e.g. muscle
+    activations in [0, 1]) or as properties. The simulator applies `clip_control`
+    to every control; controllers and optimizers read them.
     """
+
+    u_min: AbstractVar[Array]
+    u_max: AbstractVar[Array]
 
     @property
     @abc.abstractmethod
@@ -56,16 +58,6 @@ class AbstractPlant(eqx.Module):
     @abc.abstractmethod
     def output(self, x: Array) -> Array:
         """Task output y = h(x), shape (ny,)."""
-
-    @property
-    def u_min(self) -> Array:
-        """Lower control bounds (nu,) (-inf: unbounded)."""
-        return getattr(self, "control_min", jnp.full(self.nu, -jnp.inf))
-
-    @property
-    def u_max(self) -> Array:
-        """Upper control bounds (nu,) (+inf: unbounded)."""
-        return getattr(self, "control_max", jnp.full(self.nu, jnp.inf))
 
     def clip_control(self, u: Array) -> Array:
         """u clipped to [u_min, u_max], (nu,): the control the plant can apply."""

@@ -252,8 +252,8 @@ class Chain(AbstractMechanicalPlant):
     friction: Array
     lower: Array
     upper: Array
-    control_min: Array
-    control_max: Array
+    u_min: Array
+    u_max: Array
     joint_types: tuple[str, ...] = eqx.field(static=True)
     task_axes: tuple[int, ...] = eqx.field(static=True)
     name: str = eqx.field(static=True)
@@ -307,7 +307,7 @@ class Chain(AbstractMechanicalPlant):
         self.friction = jnp.zeros(n) if friction is None else jnp.asarray(friction, f64)
         self.lower = jnp.full(n, -jnp.inf) if lower is None else jnp.asarray(lower, f64)
         self.upper = jnp.full(n, jnp.inf) if upper is None else jnp.asarray(upper, f64)
-        self.control_min, self.control_max = control_bounds(n, u_min, u_max)
+        self.u_min, self.u_max = control_bounds(n, u_min, u_max)
         self._validate()
 
     def _validate(self) -> None:

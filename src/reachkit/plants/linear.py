@@ -29,8 +29,8 @@ class LinearPlant(AbstractPlant):
     A: Array
     B: Array
     C: Array
-    control_min: Array
-    control_max: Array
+    u_min: Array
+    u_max: Array
     position_states: int = eqx.field(static=True)
     name: str = eqx.field(static=True)
 
@@ -60,7 +60,7 @@ class LinearPlant(AbstractPlant):
         if not 0 <= n_position <= nx // 2:
             raise ValueError(f"n_position must be in [0, {nx // 2}], got {n_position}")
         self.A, self.B, self.C = A, B, C
-        self.control_min, self.control_max = control_bounds(B.shape[1], u_min, u_max)
+        self.u_min, self.u_max = control_bounds(B.shape[1], u_min, u_max)
         self.position_states = int(n_position)
         self.name = name
 
@@ -124,6 +124,15 @@ class KinematicPlant(AbstractPlant):
     @property
     def ny(self) -> int:
         return self.chain.ny
+
+    @property
+    def u_min(self) -> Array:
+        """Joint velocities are unbounded, (nq,)."""
+        return jnp.full(self.chain.nq, -jnp.inf)
+
+    @property
+    def u_max(self) -> Array:
+        return jnp.full(self.chain.nq, jnp.inf)
 
     def output_reach(self) -> float:
         return self.chain.output_reach()

@@ -21,13 +21,39 @@ from rich.table import Table
 from ..experiments.base import Check
 
 #: The keys of each record of checks.json, in order.
-FIELDS = ("name", "kind", "claim", "measured", "tolerance", "passed", "note")
+FIELDS = (
+    "name",
+    "kind",
+    "claim",
+    "measured",
+    "comparison",
+    "tolerance",
+    "expected",
+    "passed",
+    "note",
+)
+#: The keys that construct a Check (`passed` is computed from them).
+_INPUTS = tuple(field for field in FIELDS if field != "passed")
+#: The keys that hold numbers (non-finite ones written as text).
+_NUMBERS = ("measured", "tolerance", "expected")
 
 
-def _json_value(value: float | str | bool | None) -> float | str | bool | None:
-    """A value JSON can hold: non-finite floats become the strings "nan", "inf", "-inf"."""
+def _json_value(value):
+    """A value JSON can hold: non-finite floats become the strings "nan", "inf", "-inf"
+    (also inside a range's pair)."""
+    if isinstance(value, tuple):
+        return [_json_value(v) for v in value]
     if isinstance(value, float) and not math.isfinite(value):
         return str(value)
+    return value
+
+
+def _from_json(value):
+    """The inverse of `_json_value`: "nan", "inf", "-inf" as floats, a pair as a tuple."""
+    if isinstance(value, list):
+        return tuple(_from_json(v) for v in value)
+    if value in ("nan", "inf", "-inf"):
+        return float(value)
     return value
 
 
@@ -44,33 +70,52 @@ def write_checks(checks: Iterable[Check], path: Path) -> Path:
 
 
 def read_checks(path: Path) -> list[Check]:
-    """The checks stored by `write_checks`."""
-    return [
-        Check(**{field: record[field] for field in FIELDS})
-        for record in json.loads(Path(path).read_text())
-    ]
+    """The checks stored by `write_checks`.
+
+    Raises ValueError when a record's `passed` disagrees with what its comparison
+    decides (an edited or stale file).
+    """
+    checks = []
+    for record in json.loads(Path(path).read_text()):
+        check = Check(**{f: _from_json(record[f]) if f in _NUMBERS else record[f] for f in _INPUTS})
+        if check.passed != record["passed"]:
+            raise ValueError(
+                f"{path}: check {check.name!r} records passed = {record['passed']}, but "
+                f"{format_value(check.measured)} {format_requirement(check)} gives {check.passed}"
+            )
+        checks.append(check)
+    return checks
 
 
-def format_value(value: float | str | None) -> str:
-    """A measured value or tolerance for a table: 4 significant digits, "-" for None."""
-    if value is None:
-        return "-"
+def format_value(value: float | str) -> str:
+    """A number for a table, with 4 significant digits; text unchanged."""
     if isinstance(value, str):
         return value
     return f"{value:.4g}"
+
+
+def format_requirement(check: Check) -> str:
+    """What the measured value must satisfy: "<= 1", ">= 0.05", "= 0.5 +- 0.05",
+    "in [0, 1]" (numbers with 4 significant digits)."""
+    if check.comparison == "in range":
+        low, high = check.tolerance
+        return f"in [{format_value(low)}, {format_value(high)}]"
+    if check.comparison == "==":
+        return f"= {format_value(check.expected)} +- {format_value(check.tolerance)}"
+    return f"{check.comparison} {format_value(check.tolerance)}"
 
 
 def _checks_table(checks: list[Check], title: str, status: tuple[str, str]) -> Table:
     """A table of checks with a coloured status column (`status`: passed, failed labels)."""
     with_notes = any(c.note for c in checks)
     table = Table(title=title, title_justify="left")
-    columns = ("", "check", "claim", "measured", "tolerance") + ("note",) * with_notes
+    columns = ("", "check", "claim", "measured", "required") + ("note",) * with_notes
     for column in columns:
         table.add_column(column, overflow="fold")
     for check in checks:
         mark = f"[green]{status[0]}[/]" if check.passed else f"[bold red]{status[1]}[/]"
         cells = [check.name, check.claim, format_value(check.measured)]
-        cells += [format_value(check.tolerance)] + [check.note] * with_notes
+        cells += [format_requirement(check)] + [check.note] * with_notes
         table.add_row(mark, *(escape(cell) for cell in cells))
     return table
 
@@ -80,7 +125,7 @@ def _failure_panel(checks: list[Check], title: str) -> Panel:
     lines = [
         f"[bold]{escape(c.name)}[/]: claimed {escape(c.claim)}; "
         f"measured {escape(format_value(c.measured))}"
-        + (f" (tolerance {escape(format_value(c.tolerance))})" if c.tolerance is not None else "")
+        + f" (required {escape(format_requirement(c))})"
         + (f"\n  [italic]{escape(c.note)}[/]" if c.note else "")
         for c in checks
     ]

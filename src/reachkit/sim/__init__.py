@@ -1,7 +1,10 @@
-"""Rollouts of a controller on a plant: integrators, noise, force pulses, target schedules."""
+"""Rollouts of a controller on a plant: integrators, noise, force pulses, target schedules,
+and the continuous-time reference they are checked against."""
 
 from ..task import Task as Task
 from ..task import stack_tasks as stack_tasks
+from .reference import closed_loop_reference as closed_loop_reference
+from .reference import reference_solution as reference_solution
 from .simulate import INTEGRATORS as INTEGRATORS
 from .simulate import ForcePulse as ForcePulse
 from .simulate import Trajectory as Trajectory

@@ -44,9 +44,9 @@ class Trajectory(eqx.Module):
     """A rollout: `steps` steps of `dt` seconds (batches lead every array).
 
     times (steps+1,), states (steps+1, nx), controls (steps, nu) (the controls
-    applied, noise included), outputs (steps+1, ny), targets (steps+1, d) (the
-    task's target schedule), finite (steps+1,) (False from the first state that
-    holds NaN or infinity on).
+    applied: noise included, then clipped to the plant's bounds), outputs
+    (steps+1, ny), targets (steps+1, d) (the task's target schedule), finite
+    (steps+1,) (False from the first state that holds NaN or infinity on).
     """
 
     times: Array
@@ -62,7 +62,7 @@ class Trajectory(eqx.Module):
 
 
 def _integrate(
-    integrator: str, plant: AbstractPlant, f: Callable, u: Array, x: Array, t: Array, dt: float
+    integrator: str, plant: AbstractPlant, f: Callable, u: Array, x: Array, t: Array, dt: Array
 ) -> Array:
     """One step of x' = f(x, t) with the control u held over the step."""
     if integrator == "euler":
@@ -82,10 +82,32 @@ def rk4_step(f: Callable, x: Array, t: Array, dt) -> Array:
     k2 = f(x + 0.5 * dt * k1, t + 0.5 * dt)
     k3 = f(x + 0.5 * dt * k2, t + 0.5 * dt)
     k4 = f(x + dt * k3, t + dt)
-    return x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+    # A true division: XLA replaces a traced dt / 6.0 by dt * (1 / 6), which rounds
+    # differently; behind the barrier the step is the same whether dt is traced or not.
+    return x + dt / jax.lax.optimization_barrier(6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def _real_scalar(name: str, value, expected: str, valid: Callable[[float], bool]) -> Array:
+    """`value` as a float64 JAX scalar (traced by the rollout's jit).
+
+    Raises ValueError unless `value` is a real number or a 0-d real array (NumPy or JAX)
+    and, when it is concrete (not a tracer), `valid(value)` holds.
+    """
+    dtype = getattr(value, "dtype", type(value))
+    real = (
+        isinstance(value, int | float | np.number | np.ndarray | jax.Array)
+        and not isinstance(value, bool | np.bool_)
+        and np.ndim(value) == 0
+        and (jnp.issubdtype(dtype, jnp.floating) or jnp.issubdtype(dtype, jnp.integer))
+    )
+    if not real or (is_concrete(value) and not valid(float(value))):
+        raise ValueError(f"{name} must be {expected}, got {value!r}")
+    return jnp.asarray(value, jnp.float64)
 
 
 def _validate(plant, controller, x0, dt, steps, integrator, noise, key, force_pulse):
+    """Raise TypeError/ValueError for a wrong argument; return dt and noise as float64
+    JAX scalars."""
     if not isinstance(plant, AbstractPlant):
         raise TypeError(f"plant must be an AbstractPlant, got {type(plant).__name__}")
     if not isinstance(controller, AbstractController):
@@ -94,8 +116,7 @@ def _validate(plant, controller, x0, dt, steps, integrator, noise, key, force_pu
         )
     check_shape("x0", x0, (plant.nx,))
     check_finite("x0", x0)
-    if not (isinstance(dt, float | int) and dt > 0):
-        raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
+    dt = _real_scalar("dt", dt, "a positive number of seconds", lambda v: 0 < v < np.inf)
     if not (isinstance(steps, int | np.integer) and steps >= 1):
         raise ValueError(f"steps must be a positive integer, got {steps!r}")
     if integrator not in INTEGRATORS:
@@ -104,12 +125,31 @@ def _validate(plant, controller, x0, dt, steps, integrator, noise, key, force_pu
         raise ValueError(
             f"semi-implicit Euler needs position states; {type(plant).__name__} has none"
         )
-    if not noise >= 0:
-        raise ValueError(f"noise must be a non-negative standard deviation, got {noise!r}")
-    if noise > 0 and key is None:
+    level = _real_scalar(
+        "noise", noise, "a non-negative, finite standard deviation", lambda v: 0 <= v < np.inf
+    )
+    if key is None and not (is_concrete(noise) and float(noise) == 0):
         raise ValueError("control noise needs a PRNG key: pass key=jax.random.key(seed)")
+    if key is not None and not (
+        isinstance(key, jax.Array)
+        and jnp.issubdtype(key.dtype, jax.dtypes.prng_key)
+        and key.shape == ()
+    ):
+        raise TypeError(f"key must be one PRNG key from jax.random.key(seed), got {key!r}")
     if force_pulse is not None:
         check_shape("force_pulse.force", force_pulse.force, (plant.ny,))
+    return dt, level
+
+
+def _is_bounded(plant: AbstractPlant) -> bool:
+    """Whether the rollout clips the controls: some bound is finite, or the bounds are
+    traced. Decided statically, so that an unbounded plant's rollout holds no clip at
+    all: a clip to (-inf, inf) changes no value, but it changes XLA's fusion of the
+    step and so its rounding, and unbounded rollouts keep their numbers bit for bit."""
+    lower, upper = plant.u_min, plant.u_max
+    if not is_concrete(lower, upper):
+        return True
+    return bool(np.isfinite(np.asarray(lower)).any() or np.isfinite(np.asarray(upper)).any())
 
 
 def _validate_task(plant: AbstractPlant, task: Task) -> None:
@@ -136,11 +176,11 @@ def simulate(
     controller: AbstractController,
     x0: Array,
     task: Task,
-    dt: float,
+    dt: float | Array,
     steps: int,
     *,
     integrator: str = "rk4",
-    noise: float = 0.0,
+    noise: float | Array = 0.0,
     key: Array | None = None,
     force_pulse: ForcePulse | None = None,
 ) -> Trajectory:
@@ -152,41 +192,38 @@ def simulate(
     controller: an `AbstractController`; its state starts from `init(x0, task)`.
     x0: initial state (nx,).
     task: the target schedule (fixed target, jumps, moving target).
-    dt, steps: step length [s] and number of steps; the control is computed at
-        the start of each step and held over it.
+    dt, steps: step length [s] (a number or a JAX scalar: traced, so a new dt does
+        not recompile) and number of steps (static); the control is computed at the
+        start of each step and held over it.
 
     Other arguments
     ---------------
     integrator: "euler", "semi_implicit" (symplectic Euler on the plant's
-        position states) or "rk4".
+        position states) or "rk4" (static).
     noise: control-multiplicative noise, u (1 + noise * eps) with eps standard
-        normal, independent per component and step (Todorov-Li-Pan).
-    key: PRNG key for the noise (required when noise > 0).
+        normal, independent per component and step (Todorov-Li-Pan); traced like dt.
+    key: PRNG key for the noise, required when noise > 0. Without a key the control
+        is applied exactly; with one, step k draws eps from `fold_in(key, k)`
+        (noise = 0 then applies the control exactly too).
     force_pulse: an external force at the end effector (Hersch-Billard 5.5).
+
+    Every control, noise included, is clipped to the plant's bounds
+    (`plant.clip_control`) before it is applied and recorded.
 
     Returns a `Trajectory`. Non-finite states are flagged in `finite`, not
     raised, so that a batch under `vmap` reports each rollout's status.
     """
     x0 = jnp.asarray(x0, jnp.float64)
-    _validate(plant, controller, x0, dt, steps, integrator, noise, key, force_pulse)
+    dt, noise = _validate(plant, controller, x0, dt, steps, integrator, noise, key, force_pulse)
     _validate_task(plant, task)
-    key = jax.random.key(0) if key is None else key
+    clip = _is_bounded(plant)
     return _rollout(
-        plant,
-        controller,
-        x0,
-        task,
-        float(dt),
-        int(steps),
-        integrator,
-        float(noise),
-        key,
-        force_pulse,
+        plant, controller, x0, task, dt, int(steps), integrator, noise, key, force_pulse, clip
     )
 
 
 def _rollout_trajectory(
-    plant, controller, x0, task, dt, steps, integrator, noise, key, force_pulse
+    plant, controller, x0, task, dt, steps, integrator, noise, key, force_pulse, clip
 ):
     def vector_field(u, t_step):
         # The force, like the control, is sampled at the start of the step and held.
@@ -204,9 +241,11 @@ def _rollout_trajectory(
         x, state = carry
         t = k * dt
         u, state = controller.step(state, x, t)
-        if noise > 0:
+        if key is not None:  # static: a key means noise (which may be 0)
             eps = jax.random.normal(jax.random.fold_in(key, k), u.shape)
             u = u * (1.0 + noise * eps)
+        if clip:
+            u = plant.clip_control(u)
         x_next = _integrate(integrator, plant, vector_field(u, t), u, x, t, dt)
         return (x_next, state), (x_next, u)
 
@@ -233,11 +272,11 @@ def simulate_batch(
     controller: AbstractController,
     x0: Array,
     task: Task,
-    dt: float,
+    dt: float | Array,
     steps: int,
     *,
     integrator: str = "rk4",
-    noise: float = 0.0,
+    noise: float | Array = 0.0,
     key: Array | None = None,
     force_pulse: ForcePulse | None = None,
 ) -> Trajectory:
@@ -245,8 +284,9 @@ def simulate_batch(
 
     x0 is (batch, nx). `task` is either one task, shared by the batch, or a
     batch of tasks (`stack_tasks`: every array with a leading batch axis).
-    `key` is split into one key per rollout. The other arguments are those of
-    `simulate`. Returns a `Trajectory` whose arrays lead with the batch axis.
+    `key` (required when noise > 0) is split into one key per rollout. The other
+    arguments are those of `simulate`. Returns a `Trajectory` whose arrays lead
+    with the batch axis.
     """
     x0 = jnp.asarray(x0, jnp.float64)
     if x0.ndim != 2:
@@ -255,32 +295,33 @@ def simulate_batch(
     task_batched = task.targets.ndim == 3
     if task_batched and task.targets.shape[0] != batch:
         raise ValueError(f"a batch of {task.targets.shape[0]} tasks for {batch} initial states")
-    _validate(plant, controller, x0[0], dt, steps, integrator, noise, key, force_pulse)
+    dt, noise = _validate(plant, controller, x0[0], dt, steps, integrator, noise, key, force_pulse)
     check_finite("x0", x0)
     _validate_task(plant, task)
-    keys = jax.random.split(jax.random.key(0) if key is None else key, batch)
+    keys = None if key is None else jax.random.split(key, batch)
     return _batch_rollout(
         plant,
         controller,
         x0,
         task,
-        float(dt),
+        dt,
         int(steps),
         integrator,
-        float(noise),
+        noise,
         keys,
         force_pulse,
+        _is_bounded(plant),
         task_batched,
     )
 
 
 @eqx.filter_jit
 def _batch_rollout(
-    plant, controller, x0, task, dt, steps, integrator, noise, keys, force_pulse, task_batched
+    plant, controller, x0, task, dt, steps, integrator, noise, keys, force_pulse, clip, batched
 ):
     def one(x, one_task, key):
         return _rollout_trajectory(
-            plant, controller, x, one_task, dt, steps, integrator, noise, key, force_pulse
+            plant, controller, x, one_task, dt, steps, integrator, noise, key, force_pulse, clip
         )
 
-    return jax.vmap(one, in_axes=(0, 0 if task_batched else None, 0))(x0, task, keys)
+    return jax.vmap(one, in_axes=(0, 0 if batched else None, 0))(x0, task, keys)

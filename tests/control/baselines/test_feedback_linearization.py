@@ -351,7 +351,7 @@ def test_errors():
         io_linearization(planar, jnp.ones(6), secondary=lambda q: q[:1], null_damping=1.0)
     with pytest.raises(ValueError, match="non-negative"):
         io_linearization(planar, jnp.ones(6), null_damping=-1.0)
-    with pytest.raises(TypeError, match="Chain"):
+    with pytest.raises(TypeError, match="mechanical plant"):
         output_state(double_integrator(2), jnp.zeros(4))
     with pytest.raises(ValueError, match="output-space task"):
         IOLinearizingController(arm).init(jnp.zeros(4), Task.reach([0.1, 0.2, 0.3], 0.5))

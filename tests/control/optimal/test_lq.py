@@ -13,6 +13,7 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 import reachkit  # noqa: F401  (enables float64)
+from reachkit._linalg import numerical_rank
 from reachkit.control.optimal.lq import (
     FixedFinalStateLQ,
     MinimumJerk,
@@ -21,7 +22,7 @@ from reachkit.control.optimal.lq import (
     minimum_energy,
 )
 from reachkit.control.optimal.minimum_jerk import minimum_jerk, quintic_coefficients, quintic_state
-from rollouts import rk4
+from reachkit.sim import reference_solution
 
 
 def random_spd(rng, n, *, semi=False):
@@ -52,22 +53,21 @@ def sine_basis(t, m, T):
 
 @functools.partial(
     jax.jit,
-    static_argnames="steps",
     compiler_options={"xla_backend_optimization_level": 0},  # compiles 2-3x faster
 )
-def rk4_final(problem, z0, zf, perturbation, *, steps=400):
-    """z(T) and the cost 1/2 int (z'Qz + v'Rv) of z' = A z + B v by RK4, where
-    v = the LQ control + sine_basis(t) @ perturbation."""
+def reference_final(problem, z0, zf, perturbation):
+    """z(T) and the cost 1/2 int (z'Qz + v'Rv) of z' = A z + B v by the adaptive
+    reference (diffrax Dopri8 to 1e-12 per step), where v = the LQ control +
+    sine_basis(t) @ perturbation."""
     A, B, Q, R = problem.A, problem.B, problem.Q, problem.R
     m = B.shape[1]
-    dt = problem.T / steps
 
     def f(y, t):
         z = y[:-1]
         v = problem.control(z0, zf, t) + sine_basis(t, m, problem.T) @ perturbation
         return jnp.append(A @ z + B @ v, 0.5 * (z @ Q @ z + v @ R @ v))
 
-    y = rk4(f, jnp.append(z0, 0.0), dt, steps)
+    y = reference_solution(f, jnp.append(z0, 0.0), problem.T)
     return y[:-1], y[-1]
 
 
@@ -104,9 +104,9 @@ def test_lq_solution_reaches_goal(shape, seed, T, weighted):
     # The closed form loses accuracy as eps e^(2 mu T) (see FixedFinalStateLQ).
     assume(np.linalg.eigvals(problem.hamiltonian).real.max() * T < 5)
     z0, zf = rng.normal(size=n), rng.normal(size=n)
-    end, _ = rk4_final(problem, z0, zf, np.zeros(4 * m))
+    end, _ = reference_final(problem, z0, zf, np.zeros(4 * m))
     scale = 1 + np.abs(zf).max()
-    assert np.abs(end - zf).max() < 1e-6 * scale, f"RK4 z(T) {end} != zf {zf}"
+    assert np.abs(end - zf).max() < 1e-6 * scale, f"reference z(T) {end} != zf {zf}"
     nominal = jax.vmap(lambda t: problem.nominal_state(z0, zf, t))(jnp.array([0.0, T]))
     assert np.abs(nominal - np.stack([z0, zf])).max() < 1e-8 * scale
 
@@ -129,7 +129,7 @@ def test_lq_control_is_optimal_among_reaching_controls():
     coefficients = scipy.linalg.null_space(reach) @ rng.normal(size=8 - n)
     costs = {}
     for eps in (-0.1, 0.0, 0.1):
-        end, costs[eps] = rk4_final(problem, z0, zf, eps * coefficients)
+        end, costs[eps] = reference_final(problem, z0, zf, eps * coefficients)
         assert np.abs(end - zf).max() < 1e-8, f"perturbed control misses zf by {end - zf}"
     up, down = costs[0.1] - costs[0.0], costs[-0.1] - costs[0.0]
     assert up > 0 and down > 0, f"cost {costs} not minimal at the LQ control"
@@ -229,3 +229,19 @@ def test_gains_jit_vmap_without_nans():
 def test_invalid_problems_raise(A, B, Q, R, T, message):
     with pytest.raises(ValueError, match=message):
         FixedFinalStateLQ(A, B, Q, R, T)
+
+
+@pytest.mark.parametrize(("detuning", "refused"), [(0.0, True), (1e-6, False), (1e-4, False)])
+def test_controllability_is_decided_by_the_one_rank_test(detuning, refused):
+    """A = diag(-1, -1 - d), B = [1, 1]: uncontrollable for d = 0; sigma_min / sigma_max
+    of W_T is about 0.017 d^2 otherwise. The check refuses exactly when
+    `numerical_rank(W_T)` < 2 (tolerance 2 eps sigma_max): d = 1e-6 (ratio 1.7e-14)
+    is accepted, which the former 1e-12 relative threshold refused."""
+    A, B = np.diag([-1.0, -1.0 - detuning]), np.ones((2, 1))
+    rank = numerical_rank(np.asarray(controllability_gramian(A, B, 1.0)))
+    assert (rank < 2) == refused
+    if refused:
+        with pytest.raises(ValueError, match="controllable"):
+            minimum_energy(A, B, 1.0)
+    else:
+        minimum_energy(A, B, 1.0)

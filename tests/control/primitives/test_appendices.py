@@ -14,9 +14,11 @@ outputs of the autonomous exosystem w' = -A^T w, v = B^T w, so z(T) is read off 
 matrix exponential of the augmented system [[A, B B^T], [0, -A^T]]
 (`scipy.linalg.expm`, in numpy so that nothing compiles). The library's controls
 (`gains`, `PrimitiveSet.control` / `feedforward`) are checked equal to the exosystem
-input on a time grid, and a 400-step RK4 rollout of those library controls (jitted)
-cross-checks every end state to 1e-9. Appendix A needs no propagation: it compares
-force fields pointwise on a grid of states and times.
+input on a time grid, and the adaptive reference (`reachkit.sim.reference_solution`,
+diffrax Dopri8 to 1e-12 per step, jitted) of those library controls cross-checks every
+end state to 1e-10 (its global error over these short linear reaches; 6e-13 measured).
+Appendix A needs no propagation: it compares force fields pointwise on a grid of states
+and times.
 """
 
 import functools
@@ -33,7 +35,7 @@ from reachkit import plants
 from reachkit.control.baselines.feedback_linearization import state_linearizing_torque
 from reachkit.control.optimal.lq import controllability_gramian, integrator_chain, minimum_energy
 from reachkit.control.primitives.primitive_set import PrimitiveSet
-from rollouts import rk4
+from reachkit.sim import reference_solution
 
 T = 0.8
 
@@ -110,15 +112,13 @@ class CombinedPrimitives(eqx.Module):
 
 
 @fast_jit
-def rk4_final_state(A, B, control, z0):
-    """z(T) of z' = A z + B control(z, t) by 400 RK4 steps."""
-    steps = 400
-    dt = T / steps
+def reference_final_state(A, B, control, z0):
+    """z(T) of z' = A z + B control(z, t) by the adaptive reference."""
 
     def f(z, t):
         return A @ z + B @ control(z, t)
 
-    return rk4(f, z0, dt, steps)
+    return reference_solution(f, z0, T)
 
 
 def joint_space_primitives(nq, base, gain=None):
@@ -323,7 +323,7 @@ def linear_case(request):
 def test_basis_controls_are_minimum_energy_from_rest(linear_case):
     """u^k(t) = H2(t) e_k (eq. (47) with b^k = e_k, from z0 = 0) is the exosystem input
     B^T e^{A^T (T - t)} W_T^-1 e_k, and H1(t) = -H2(t) e^{AT} (eq. (11)); the exact
-    (expm) and the RK4 propagations both drive 0 to e_k."""
+    (expm) and the reference propagations both drive 0 to e_k."""
     A, B, problem = linear_case
     n = A.shape[0]
     eye = np.eye(n)
@@ -336,8 +336,9 @@ def test_basis_controls_are_minimum_energy_from_rest(linear_case):
     np.testing.assert_allclose(H1, -H2 @ scipy_expm(A * T), rtol=0, atol=1e-10 * scale)
     np.testing.assert_allclose(exosystem_final_state(A, B, 0.0, seeds), eye, rtol=0, atol=1e-10)
     for k in range(n):
-        rk4 = rk4_final_state(A, B, BasisCombination(problem, jnp.asarray(eye[k])), jnp.zeros(n))
-        np.testing.assert_allclose(rk4, eye[k], rtol=0, atol=1e-9)
+        control = BasisCombination(problem, jnp.asarray(eye[k]))
+        reference = reference_final_state(A, B, control, jnp.zeros(n))
+        np.testing.assert_allclose(reference, eye[k], rtol=0, atol=1e-10)
 
 
 def test_basis_controls_are_not_primitives(linear_case):
@@ -355,13 +356,13 @@ def test_basis_controls_are_not_primitives(linear_case):
     assert np.linalg.norm(free, axis=1).min() > 0.1
 
     def reached(z0s, lams):
-        """z(T) from each z0 under sum_k lambda_k u^k: exact, checked against RK4."""
+        """z(T) from each z0 under sum_k lambda_k u^k: exact, checked by the reference."""
         displacement = lams @ basis.T
         exact = exosystem_final_state(A, B, z0s, minimum_energy_seed(A, B, displacement))
         for z0, d, z in zip(z0s, displacement, exact, strict=True):
             control = BasisCombination(problem, jnp.asarray(d))
-            rk4 = rk4_final_state(A, B, control, jnp.asarray(z0))
-            np.testing.assert_allclose(rk4, z, rtol=0, atol=1e-9)
+            reference = reference_final_state(A, B, control, jnp.asarray(z0))
+            np.testing.assert_allclose(reference, z, rtol=0, atol=1e-10)
         return exact
 
     lam_rest = np.linalg.solve(basis, TARGET)  # lambda(z_f; 0)
@@ -404,8 +405,9 @@ def test_primitive_set_combinators_do_not_depend_on_start(linear_case):
         exosystem_final_state(A, B, starts, seeds), np.tile(TARGET, (4, 1)), atol=1e-10
     )
     for z0 in map(jnp.asarray, starts):
-        rk4 = rk4_final_state(A, B, CombinedPrimitives(primitive_set, z0, jnp.asarray(TARGET)), z0)
-        np.testing.assert_allclose(rk4, TARGET, rtol=0, atol=1e-9)
+        control = CombinedPrimitives(primitive_set, z0, jnp.asarray(TARGET))
+        reference = reference_final_state(A, B, control, z0)
+        np.testing.assert_allclose(reference, TARGET, rtol=0, atol=1e-10)
     # every primitive converges to its own point z_f^k, whatever z0
     for z0 in starts:
         seeds_k = minimum_energy_seed(A, B, points - free_response(A, z0))

@@ -12,18 +12,13 @@ from hypothesis import strategies as st
 import reachkit  # noqa: F401  (enables float64)
 from reachkit import plants
 from reachkit.control.baselines.feedback_linearization import state_linearizing_torque
-from reachkit.control.optimal.lq import integrator_chain, minimum_energy
 from reachkit.control.primitives.chain_primitives import (
     ChainPrimitives,
     ChainPrimitivesState,
     basis_convergence_points,
 )
-from reachkit.control.primitives.primitive_set import table4_primitives
-from reachkit.control.primitives.task_primitives import TaskPrimitiveController
-from reachkit.control.primitives.time_scaling import TimeScaledController, TimeScaledPrimitives
-from reachkit.sim import simulate
+from reachkit.sim import closed_loop_reference, simulate
 from reachkit.task import Task
-from rollouts import stage_rk4
 
 T = 1.0
 STEPS = 200  # dt = T / 200
@@ -37,19 +32,26 @@ FEEDFORWARD = ChainPrimitives(ARM, T)
 FEEDBACK = ChainPrimitives(ARM, T, feedback=GAIN)
 
 
+def planned_state(x0, weights):
+    """A controller state planned from x0 at t0 = 0 with the given combinators, for a
+    single-segment task (so `step` never re-plans)."""
+    task = Task.reach(jnp.zeros(4), T, space="joint")
+    return ChainPrimitivesState(task, jnp.asarray(0, jnp.int32), jnp.asarray(0.0), x0, weights)
+
+
 def _rollout(pair, x0, weights, disturbance):
-    """x(T) of the plant under u = weights @ Phi(x0, x, t) + disturbance, by STEPS RK4
-    steps with the control evaluated at every RK4 stage (the continuous-time law the
-    paper analyses, not a sample-and-hold): the states, weights and disturbance are
-    arguments, so every call on one controller structure shares one compilation."""
+    """x(T) of the plant under u = weights @ Phi(x0, x, t) + disturbance, by the
+    adaptive reference (diffrax Dopri8 to 1e-12 per step) with the control evaluated at
+    every instant (the continuous-time law the paper analyses, not a sample-and-hold):
+    the states, weights and disturbance are arguments, so every call on one controller
+    structure shares one compilation."""
     controller, plant = pair
-    state = ChainPrimitivesState(x0, weights)
-    dt = T / STEPS
+    state = planned_state(x0, weights)
 
     def law(x, t):
         return controller.step(state, x, t)[0] + disturbance
 
-    return stage_rk4(plant, law, x0, dt, STEPS)
+    return closed_loop_reference(plant, law, x0, T)
 
 
 @pytest.fixture(scope="module")
@@ -117,13 +119,14 @@ def test_superposition_reaches_final_state(reach, x0, xf):
     """u = sum lambda_k(x_f) Phi^k drives the arm from x0 to x_f at T.
 
     Feedforward: the linearized arm is exactly qdd = v with v affine in t (minimum
-    energy, eq. (11)), so q is cubic in t and RK4 integrates it exactly: round-off
-    only (1e-15 seen; 1e-10 asserted). Feedback: the closed loop adds the error
-    dynamics (poles at -10, |lambda dt| = 0.05) and RK4's global error O(dt^4)
-    (9e-8 seen at dt = T/200, 5e-9 at T/400; at most 1.7e-7 over 40 random pairs);
-    1e-6 asserted.
+    energy, eq. (11)), so q is cubic in t and the reference (Dopri8, exact for
+    polynomials of degree 8) integrates it exactly: round-off only (7e-15 seen; 1e-10
+    asserted). Feedback: the closed loop adds the error dynamics (poles at -10) and the
+    reference's global error, at most its ~60 steps times the per-step tolerance
+    1e-12 (1 + |x|) times the error dynamics' transient growth (< 5): 1e-9 asserted
+    (2e-13 seen).
     """
-    for controller, tol in ((FEEDFORWARD, 1e-10), (FEEDBACK, 1e-6)):
+    for controller, tol in ((FEEDFORWARD, 1e-10), (FEEDBACK, 1e-9)):
         xT = reach(controller, x0, controller.combinators(xf))
         np.testing.assert_allclose(xT, xf, rtol=0, atol=tol)
 
@@ -144,9 +147,10 @@ def test_feedback_rejects_constant_disturbance(reach):
 
 
 def test_each_primitive_reaches_its_convergence_point(reach):
-    """u = Phi^k alone (lambda = e_k) drives the arm to x_f^k from either x0 (Def. 1)."""
+    """u = Phi^k alone (lambda = e_k) drives the arm to x_f^k from either x0 (Def. 1);
+    the tolerances are those of the superposition test."""
     starts = (np.array([0.2, 1.0, 0.3, -0.2]), np.array([-0.7, 0.5, -0.4, 0.4]))
-    for controller, tol in ((FEEDFORWARD, 1e-10), (FEEDBACK, 1e-6)):
+    for controller, tol in ((FEEDFORWARD, 1e-10), (FEEDBACK, 1e-9)):
         points = np.asarray(controller.convergence_points)
         for k, weights in enumerate(np.eye(len(points))):
             for x0 in starts:
@@ -174,21 +178,3 @@ def test_init_checks_task():
     np.testing.assert_allclose(state0.combinators, [0.3, 0.2, 0.1, 0.0, 0.4], atol=1e-12)
     with pytest.raises(TypeError):
         ChainPrimitives(plants.get("double_integrator", dim=2), T)
-
-
-def test_primitive_controllers_refuse_target_jumps():
-    # Primitives are planned once towards one target: a second segment would be ignored.
-    arm = plants.get("nori_frezza_arm")
-    x0 = jnp.array([0.3, 1.2, 0.0, 0.0])
-    joint_jumps = Task.jumps([[1.0, 0.6], [0.2, 1.0]], [0.0, 0.2], 0.5, space="joint")
-    hand_jumps = Task.jumps([[0.0, 0.5], [0.1, 0.45]], [0.0, 0.2], 0.5)
-    scaled = TimeScaledController(
-        arm, TimeScaledPrimitives(minimum_energy(*integrator_chain(2, 2), 0.5)), 1.0
-    )
-    for controller, task in [
-        (ChainPrimitives(arm, 0.5), joint_jumps),
-        (scaled, joint_jumps),
-        (TaskPrimitiveController(arm, table4_primitives(0.5)), hand_jumps),
-    ]:
-        with pytest.raises(ValueError, match="2 target segments"):
-            controller.init(x0, task)

@@ -19,7 +19,7 @@ from reachkit.control.primitives.primitive_set import (
     TerminalGain,
     table4_primitives,
 )
-from rollouts import rk4
+from reachkit.sim import reference_solution
 
 T = 1.0
 A2, B2 = integrator_chain(2, 2)  # planar double integrator, n = 4, m = 2
@@ -28,20 +28,20 @@ A2, B2 = integrator_chain(2, 2)  # planar double integrator, n = 4, m = 2
 @pytest.fixture(scope="session")
 def rollout(fast_jit):
     """`rollout(primitive_set, z_start, z0, target, d)`: z(T) of z' = A z + B (v + d),
-    v = sum_k lambda_k phi^k(z0, z, t), by 400 RK4 steps. The primitives see the
-    nominal start z0; the plant starts at z_start. Compiled once per set structure."""
+    v = sum_k lambda_k phi^k(z0, z, t), by the adaptive reference (diffrax Dopri8 to
+    1e-12 per step: below 1e-10 at T, 5e-15 measured). The primitives see the nominal
+    start z0; the plant starts at z_start. Compiled once per set structure."""
     return fast_jit(_rollout)
 
 
-def _rollout(primitive_set, z_start, z0, target, disturbance, steps=400):
+def _rollout(primitive_set, z_start, z0, target, disturbance):
     problem = primitive_set.problem
-    dt = problem.T / steps
 
     def f(z, t):
         v = primitive_set.control(z0, z, t, target)
         return problem.A @ z + problem.B @ (v + disturbance)
 
-    return rk4(f, z_start, dt, steps)
+    return reference_solution(f, z_start, problem.T)
 
 
 @pytest.fixture(scope="module")
@@ -73,7 +73,7 @@ def test_superposition_reaches_target_from_random_starts(lq_set, rollout, close)
     for _ in range(3):
         z0, target = rng.normal(size=4), rng.normal(size=4)
         end = rollout(lq_set, z0, z0, target, jnp.zeros(2))
-        close("z(T) under sum_k lambda_k zeta^k", end, target, rtol=1e-8)
+        close("z(T) under sum_k lambda_k zeta^k", end, target, rtol=1e-10)
         close("z_d(T), eq. (25)", lq_set.trajectory(z0, T, target), target, rtol=1e-10)
     # eq. (14): the superposed trajectory is the combination of the primitives' ones
     lam = lq_set.combinators(target)
@@ -105,7 +105,8 @@ def test_free_term_that_drives_zero_to_zero_keeps_convergence(rollout, close):
     z0, target = np.array([1.0, -1.0, 0.0, 0.5]), np.array([0.2, 0.3, -0.1, 0.0])
     without_w = PrimitiveSet(energy, points)
     assert np.abs(with_w.feedforward(z0, 0.3) - without_w.feedforward(z0, 0.3)).max() > 1e-3
-    close("z(T) with a free term", rollout(with_w, z0, z0, target, jnp.zeros(2)), target, rtol=1e-8)
+    end = rollout(with_w, z0, z0, target, jnp.zeros(2))
+    close("z(T) with a free term", end, target, rtol=1e-10)
 
 
 def test_table4_combinators_are_eq42(close):

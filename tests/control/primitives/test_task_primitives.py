@@ -2,10 +2,11 @@
 Definition 3, Problem 2, eqs. (33)-(36)) and the lower bounds of Props. 1 and 8.
 
 Rollouts integrate the continuous-time control law (the control evaluated at every
-RK4 stage, as the seed analyses it, not a sample-and-hold) with STEPS RK4 steps, so
-that with the exact model the only error left at T is RK4's, O(dt^4): REACH_TOL
-bounds it (measured 1.7e-6 at dt = 10 ms and 1.0e-7 at 5 ms, so ~3e-9 at 2 ms; the slow
-convergence test checks the fourth order). The sample-and-hold path through
+instant, as the seed analyses it, not a sample-and-hold) with the adaptive reference
+(`reachkit.sim.closed_loop_reference`, diffrax Dopri8 to 1e-12 per step), so that with
+the exact model the only error left at T is the reference's: REACH_TOL bounds it (see
+its comment; the slow convergence test checks that classical RK4 of the same law
+converges to the same end at fourth order). The sample-and-hold path through
 `simulate` is tested separately (first order in dt). Compiling dominates the run
 time: each controller structure is compiled once (`fast_jit`) and reused by every
 example.
@@ -22,10 +23,7 @@ import reachkit  # noqa: F401  (enables float64)
 from reachkit import plants
 from reachkit.control.baselines.feedback_linearization import output_state
 from reachkit.control.optimal.lq import MinimumJerk, integrator_chain, minimum_energy
-from reachkit.control.primitives.chain_primitives import (
-    ChainPrimitivesState,
-    basis_convergence_points,
-)
+from reachkit.control.primitives.chain_primitives import basis_convergence_points
 from reachkit.control.primitives.primitive_set import table4_primitives
 from reachkit.control.primitives.task_primitives import (
     TaskPrimitiveController,
@@ -37,13 +35,14 @@ from reachkit.control.primitives.task_primitives import (
     trivial_solution,
     workspace_convergence_points,
 )
-from reachkit.sim import simulate
+from reachkit.sim import closed_loop_reference, rk4_step, simulate
 from reachkit.task import Task
-from rollouts import stage_rk4
 
 T = 0.5
-STEPS = 250  # dt = 2 ms
-REACH_TOL = 1e-6  # [m, m/s]: RK4's error at dt = 2 ms is ~3e-9 (see the convergence test)
+# [m, m/s]: the reference's error at T, at most its steps (< 50; 33-38 seen) times the
+# per-step tolerance 1e-12 (1 + |x|), |x| < 2, times the closed loop's error growth
+# (< 5): 1e-9 (1.3e-13 measured). Asserted with rtol=0.
+REACH_TOL = 1e-9
 KP, KD = 100.0, 20.0
 GAIN = np.hstack([-KP * np.eye(2), -KD * np.eye(2)])  # G of eq. (26) on z = [y, y']
 
@@ -56,13 +55,23 @@ ARM_TASK = TaskPrimitiveController(
 )
 
 
-def _rollout(pair, x0, state, steps):
-    """x(T) under u = controller.step(state, x, t) by `steps` RK4 steps of T / steps,
-    the control law evaluated at every stage (continuous time)."""
+def _rollout(pair, x0, state, steps=None):
+    """x(T) under u = controller.step(state, x, t), the control law evaluated at every
+    instant (continuous time): by the adaptive reference, or by `steps` classical RK4
+    steps of T / steps (`rk4_step`, for the convergence test)."""
     controller, plant = pair
+
+    def law(x, t):
+        return controller.step(state, x, t)[0]
+
+    if steps is None:
+        return closed_loop_reference(plant, law, x0, T)
     dt = T / steps
 
-    return stage_rk4(plant, lambda x, t: controller.step(state, x, t)[0], x0, dt, steps)
+    def field(x, t):
+        return plant.dynamics(x, law(x, t))
+
+    return jax.lax.fori_loop(0, steps, lambda k, x: rk4_step(field, x, k * dt, dt), x0)
 
 
 def _reach(pair, x0, z_f, steps):
@@ -78,17 +87,18 @@ def _reach(pair, x0, z_f, steps):
 
 def _reach_with(pair, x0, state):
     """(z(T), x(T)) under a given controller state (e.g. lambda = e_k)."""
-    x_T = _rollout(pair, x0, state, STEPS)
+    x_T = _rollout(pair, x0, state)
     return output_state(pair[1], x_T), x_T
 
 
 @pytest.fixture(scope="module")
 def reach(fast_jit):
-    """`reach(controller, plant, x0, z_f, steps=STEPS)`: (controller state, z(T), x(T)),
-    jitted once per controller structure and step count (eager JAX costs ~1 s a call)."""
+    """`reach(controller, plant, x0, z_f, steps=None)`: (controller state, z(T), x(T)) by
+    the reference (or `steps` RK4 steps), jitted once per controller structure and step
+    count (eager JAX costs ~1 s a call)."""
     runs = {}
 
-    def call(controller, plant, x0, z_f, steps=STEPS):
+    def call(controller, plant, x0, z_f, steps=None):
         if steps not in runs:
             runs[steps] = fast_jit(lambda pair, x, z: _reach(pair, x, z, steps))
         state, z_T, x_T = runs[steps]((controller, plant), jnp.asarray(x0), jnp.asarray(z_f))
@@ -210,7 +220,7 @@ def test_five_primitives_reach_any_output_state(reach, x0, target):
     lam = np.asarray(state.combinators)
     np.testing.assert_allclose(lam.sum(), 1.0, atol=1e-12)  # (15b)
     np.testing.assert_allclose(lam @ POINTS, z_f, atol=1e-12)  # (15a)
-    np.testing.assert_allclose(z_T, z_f, atol=REACH_TOL)
+    np.testing.assert_allclose(z_T, z_f, rtol=0, atol=REACH_TOL)
 
 
 @settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -221,21 +231,24 @@ def test_each_primitive_reaches_its_own_convergence_point(reach, x0, k):
     controller's reach to z_f^k is Phi^k alone."""
     state, z_T, _ = reach(ARM_TASK, ARM, x0, POINTS[k])
     np.testing.assert_allclose(state.combinators, np.eye(5)[k], atol=1e-12)
-    np.testing.assert_allclose(z_T, POINTS[k], atol=REACH_TOL)
+    np.testing.assert_allclose(z_T, POINTS[k], rtol=0, atol=REACH_TOL)
 
 
 @pytest.mark.slow
 def test_rk4_error_is_fourth_order(reach):
-    """The endpoint error is RK4's: it drops ~16x when the step halves (10 ms -> 5 ms),
-    and extrapolated to STEPS (dt = 2 ms) it is far below REACH_TOL, so REACH_TOL
-    bounds integration error with margin, not a modelling error."""
+    """Classical RK4 of the same law (`rk4_step`, an integrator independent of the
+    reference) misses z_f by an error that drops ~16x when the step halves (10 ms ->
+    5 ms): it converges to z_f, so the law reaches z_f exactly and REACH_TOL bounds
+    integration error, not a modelling error. The reference's own endpoint error is
+    below REACH_TOL and far below RK4's at 5 ms."""
     x0 = np.array([0.6, 1.7, 0.5, -0.8])
     z_f = arm_output_target((1.0, 1.2, 0.3, -0.25))
     steps = (50, 100)
     errors = [np.linalg.norm(reach(ARM_TASK, ARM, x0, z_f, n)[1] - z_f) for n in steps]
     print("RK4 endpoint errors", dict(zip(steps, errors, strict=True)))
     assert 10 < errors[0] / errors[1] < 24, errors
-    assert errors[1] * (steps[1] / STEPS) ** 4 < 0.1 * REACH_TOL
+    reference = np.linalg.norm(reach(ARM_TASK, ARM, x0, z_f)[1] - z_f)
+    assert reference < min(REACH_TOL, 1e-3 * errors[1]), (reference, errors)
 
 
 @pytest.mark.slow
@@ -322,7 +335,7 @@ def test_redundant_chain_reaches_with_five_primitives_and_damped_null_motion(rea
         for kn in (0.0, NULL_DAMPING):
             state, z_T, x_T = reach(planar_task(kn), PLANAR3, x0, z_f)
             assert state.combinators.shape == (5,)
-            np.testing.assert_allclose(z_T, z_f, atol=REACH_TOL)
+            np.testing.assert_allclose(z_T, z_f, rtol=0, atol=REACH_TOL)
             assert np.all(np.isfinite(x_T))
             speeds[kn] = null_space_speed(PLANAR3, x_T)
         print("null-space speed at T [rad/s], initial 1:", speeds)
@@ -385,10 +398,10 @@ def test_2p_points_reach_exactly_their_affine_hull(reach, x0, offset, weights):
     np.testing.assert_allclose(distance, offset, rtol=1e-9)
     state, z_T, _ = reach(HULL_TASK, ARM, x0, off_hull)
     np.testing.assert_allclose(np.sum(state.combinators), 1.0, atol=1e-12)
-    np.testing.assert_allclose(np.linalg.norm(z_T - off_hull), distance, atol=REACH_TOL)
-    np.testing.assert_allclose(z_T, off_hull - distance * normal, atol=REACH_TOL)
+    np.testing.assert_allclose(np.linalg.norm(z_T - off_hull), distance, rtol=0, atol=REACH_TOL)
+    np.testing.assert_allclose(z_T, off_hull - distance * normal, rtol=0, atol=REACH_TOL)
     _, z_T, _ = reach(HULL_TASK, ARM, x0, on_hull)
-    np.testing.assert_allclose(z_T, on_hull, atol=REACH_TOL)
+    np.testing.assert_allclose(z_T, on_hull, rtol=0, atol=REACH_TOL)
 
 
 # ------------------------------------------------ the trivial solution (section 6)
@@ -404,11 +417,11 @@ def test_trivial_solution_reaches_the_same_output_state(reach, reach_with):
     chain_controller, joint_task = trivial_solution(ARM, T, z_f, q_f + 0.1, feedback=GAIN)
     x_f = np.asarray(joint_task.targets[0])
     np.testing.assert_allclose(x_f[:2], q_f, atol=1e-9)  # the elbow branch of the guess
-    state = ChainPrimitivesState(jnp.asarray(x0), chain_controller.combinators(x_f))
+    state = chain_controller.init(x0, joint_task)
     z_trivial, _ = reach_with(chain_controller, ARM, x0, state)
     _, z_task, _ = reach(ARM_TASK, ARM, x0, z_f)
-    np.testing.assert_allclose(z_trivial, z_f, atol=REACH_TOL)
-    np.testing.assert_allclose(z_trivial, z_task, atol=2 * REACH_TOL)
+    np.testing.assert_allclose(z_trivial, z_f, rtol=0, atol=REACH_TOL)
+    np.testing.assert_allclose(z_trivial, z_task, rtol=0, atol=2 * REACH_TOL)
     assert chain_controller.convergence_points.shape[0] == 2 * ARM.nq + 1 == 5
     assert ARM_TASK.primitives.convergence_points.shape[0] == 2 * ARM.ny + 1 == 5
 
@@ -434,13 +447,11 @@ def test_redundant_trivial_solution_reaches_the_same_output_state(reach, reach_w
         np.array([0.1, 0.9, 0.9]),
         feedback=np.hstack([-KP * np.eye(3), -KD * np.eye(3)]),
     )
-    state = ChainPrimitivesState(
-        jnp.asarray(x0), chain_controller.combinators(joint_task.targets[0])
-    )
+    state = chain_controller.init(x0, joint_task)
     z_trivial, _ = reach_with(chain_controller, PLANAR3, x0, state)
     _, z_task, _ = reach(planar_task(NULL_DAMPING), PLANAR3, x0, z_f)
-    np.testing.assert_allclose(z_trivial, z_f, atol=REACH_TOL)
-    np.testing.assert_allclose(z_task, z_f, atol=REACH_TOL)
+    np.testing.assert_allclose(z_trivial, z_f, rtol=0, atol=REACH_TOL)
+    np.testing.assert_allclose(z_task, z_f, rtol=0, atol=REACH_TOL)
 
 
 def test_inverse_kinematics_refuses_an_unreachable_output():

@@ -26,8 +26,8 @@ from reachkit.control.primitives.time_scaling import (
     time_scaled_combinator_matrix,
     time_scaled_combinators,
 )
+from reachkit.sim import closed_loop_reference, reference_solution
 from reachkit.task import Task
-from rollouts import rk4, stage_rk4
 
 T = 1.0
 NQ = 2
@@ -145,14 +145,14 @@ def test_singular_or_malformed_choice_raises():
 
 
 @eqx.filter_jit
-def _rk4_chain(arm, prims, x0, xf, alpha, steps=200):
-    """x(T / alpha) of the arm under u = M v + C qd + N, RK4 with u at every stage."""
-    dt = T / alpha / steps
+def _reference_chain(arm, prims, x0, xf, alpha):
+    """x(T / alpha) of the arm under u = M v + C qd + N, the adaptive reference (u at
+    every instant)."""
 
-    def f(x, t):
-        return arm.dynamics(x, prims.chain_control(arm, x0, x, t, xf, alpha))
+    def control(x, t):
+        return prims.chain_control(arm, x0, x, t, xf, alpha)
 
-    return rk4(f, x0, dt, steps)
+    return closed_loop_reference(arm, control, x0, T / alpha)
 
 
 @eqx.filter_jit
@@ -162,7 +162,7 @@ def _chain_checks(arm, prims, x0, xf, alpha):
     x, t = x0 + 0.1, 0.2 / alpha
     superposed = w @ prims.chain_primitives(arm, x0, x, alpha * t)
     direct = prims.chain_control(arm, x0, x, t, xf, alpha)
-    return jnp.sum(w), superposed, direct, _rk4_chain(arm, prims, x0, xf, alpha)
+    return jnp.sum(w), superposed, direct, _reference_chain(arm, prims, x0, xf, alpha)
 
 
 def test_chain_version_reaches_target_and_weights_sum_to_one():
@@ -174,7 +174,8 @@ def test_chain_version_reaches_target_and_weights_sum_to_one():
         total, superposed, direct, xT = _chain_checks(arm, ENERGY, x0, xf, jnp.asarray(alpha))
         np.testing.assert_allclose(total, 1.0, atol=1e-12)
         np.testing.assert_allclose(superposed, direct, atol=1e-9)
-        np.testing.assert_allclose(xT, xf, atol=1e-6)
+        # the reference's error: below 1e-10 (tolerance 1e-12, a few steps, |x| < 2)
+        np.testing.assert_allclose(xT, xf, rtol=0, atol=1e-10)
 
 
 # ---------------------------------------------------------------------------------------
@@ -182,34 +183,40 @@ def test_chain_version_reaches_target_and_weights_sum_to_one():
 
 ARM = plants.get("nori_frezza_arm")
 PLANAR3 = plants.get("planar_family", n=3)
-STEPS = 200  # RK4 steps per movement, whatever its duration T / alpha
+SAMPLES = 50  # saved states per movement, whatever its duration T / alpha
 GAIN = np.hstack([-100.0 * np.eye(NQ), -20.0 * np.eye(NQ)])  # e'' + 20 e' + 100 e = 0
 
 
 def _rollout(pair, x0, xf, alpha):
-    """States (STEPS + 1, 2 m) of the plant under `TimeScaledController(model, prims,
-    alpha)` from x0 to the task x_f in T / alpha, by STEPS RK4 steps with the control
-    evaluated at every stage (the continuous-time law of Prop. 6, no sample-and-hold).
-    alpha is traced: one compilation serves every alpha, x0 and x_f."""
+    """States (SAMPLES + 1, 2 m) of the plant under `TimeScaledController(model, prims,
+    alpha)` from x0 to the task x_f in T / alpha, at the times k T / (alpha SAMPLES), by
+    the adaptive reference with the control evaluated at every instant (the
+    continuous-time law of Prop. 6, no sample-and-hold). alpha is traced: one
+    compilation serves every alpha, x0 and x_f."""
     plant, model, prims = pair
     controller = TimeScaledController(model, prims, alpha)
     state = controller.init(x0, Task.reach(xf, controller.movement_time, space="joint"))
-    dt = controller.movement_time / STEPS
+    times = jnp.linspace(0.0, controller.movement_time, SAMPLES + 1)
 
-    return stage_rk4(
-        plant, lambda x, t: controller.step(state, x, t)[0], x0, dt, STEPS, record=True
+    return closed_loop_reference(
+        plant,
+        lambda x, t: controller.step(state, x, t)[0],
+        x0,
+        controller.movement_time,
+        saveat_times=times,
     )
 
 
 def _unscaled_rollout(pair, x0, xf):
-    """States (STEPS + 1, 2 m) under section 5.1's `ChainPrimitives` (n + 1 primitives,
-    movement time T): an independent implementation of the alpha = 1 reach."""
+    """States (SAMPLES + 1, 2 m) under section 5.1's `ChainPrimitives` (n + 1 primitives,
+    movement time T) at the times k T / SAMPLES: an independent implementation of the
+    alpha = 1 reach."""
     plant, controller = pair
     state = controller.init(x0, Task.reach(xf, T, space="joint"))
-    dt = T / STEPS
+    times = jnp.linspace(0.0, T, SAMPLES + 1)
 
-    return stage_rk4(
-        plant, lambda x, t: controller.step(state, x, t)[0], x0, dt, STEPS, record=True
+    return closed_loop_reference(
+        plant, lambda x, t: controller.step(state, x, t)[0], x0, T, saveat_times=times
     )
 
 
@@ -223,8 +230,9 @@ def _unscaled_rollout(pair, x0, xf):
     ids=["arm-min_energy", "arm-min_jerk", "planar3-min_energy"],
 )
 def test_controller_reaches_target_at_T_over_alpha(fast_jit, chain, prims):
-    """x(T / alpha) = x_f for alpha in {0.5, 1, 1.7, 3}: RK4 error only (200 steps),
-    with one compilation for every alpha (alpha is traced)."""
+    """x(T / alpha) = x_f for alpha in {0.5, 1, 1.7, 3}: the reference's error only
+    (tolerance 1e-12 per step; below 1e-10 over the reach, 1e-14 measured), with one
+    compilation for every alpha (alpha is traced)."""
     m = chain.nq
     if prims is None:
         prims = TimeScaledPrimitives(minimum_energy(*integrator_chain(2, m), T))
@@ -235,7 +243,7 @@ def test_controller_reaches_target_at_T_over_alpha(fast_jit, chain, prims):
     for alpha in ALPHAS:
         states = np.asarray(fast_jit(_rollout)((chain, chain, prims), x0, xf, alpha))
         assert np.all(np.isfinite(states))
-        np.testing.assert_allclose(states[-1], xf, atol=1e-8, err_msg=f"alpha = {alpha}")
+        np.testing.assert_allclose(states[-1], xf, rtol=0, atol=1e-10, err_msg=f"alpha = {alpha}")
 
 
 _angle = st.floats(-1.0, 1.0)
@@ -250,8 +258,8 @@ def test_trajectory_is_the_unscaled_reach_time_compressed(fast_jit, x0, xf, alph
     """Prop. 6 / Appendix D's observation on the arm: q_alpha(t) = q_1(alpha t) and
     qd_alpha(t) = alpha qd_1(alpha t), where q_1 is section 5.1's reach in T (the
     `ChainPrimitives`, independent code) between the velocity-rescaled states
-    D_alpha x = [q, qd / alpha]. Both runs take STEPS steps, so sample k is the same
-    normalized time k T / STEPS in each."""
+    D_alpha x = [q, qd / alpha]. Sample k is the same normalized time k T / SAMPLES in
+    both runs."""
     scaled = np.asarray(
         fast_jit(_rollout)((ARM, ARM, ENERGY), jnp.asarray(x0), jnp.asarray(xf), alpha)
     )
@@ -262,7 +270,7 @@ def test_trajectory_is_the_unscaled_reach_time_compressed(fast_jit, x0, xf, alph
             normalize_state(jnp.asarray(xf), alpha, NQ),
         )
     )
-    np.testing.assert_allclose(scaled[-1], xf, atol=1e-8)
+    np.testing.assert_allclose(scaled[-1], xf, rtol=0, atol=1e-10)
     np.testing.assert_allclose(scaled[:, :NQ], unscaled[:, :NQ], atol=1e-9)
     np.testing.assert_allclose(scaled[:, NQ:], alpha * unscaled[:, NQ:], atol=1e-9 * alpha)
 
@@ -324,7 +332,7 @@ def test_controller_is_eq30_and_its_torque_scales_as_alpha_squared(fast_jit):
 
 
 def test_controller_rejects_bad_inputs():
-    with pytest.raises(TypeError, match="Chain"):
+    with pytest.raises(TypeError, match="mechanical plant"):
         TimeScaledController(plants.get("double_integrator", dim=2), ENERGY, 1.0)
     with pytest.raises(TypeError, match="TimeScaledPrimitives"):
         TimeScaledController(ARM, ChainPrimitives(ARM, T), 1.0)
@@ -422,16 +430,17 @@ def test_combined_feedback_is_the_time_scaled_gain_on_the_scaled_nominal(alpha):
 
 
 @eqx.filter_jit
-def _double_integrator_closed_loop(prims, z_planned, z_start, zf, alpha, steps=400):
-    """Normalized states D_alpha z (steps + 1, n) of qdd = v(63) planned from z_planned but
-    started at z_start, by RK4 with v at every stage, sampled at normalized times."""
-    dt = T / alpha / steps
+def _double_integrator_closed_loop(prims, z_planned, z_start, zf, alpha, samples=100):
+    """Normalized states D_alpha z (samples + 1, n) of qdd = v(63) planned from z_planned
+    but started at z_start, by the adaptive reference with v at every instant, saved at
+    the normalized times k T / samples."""
 
     def f(z, t):
         v = prims.control(z_planned, z, t, zf, alpha)
         return jnp.concatenate([z[NQ:], v])
 
-    states = rk4(f, z_start, dt, steps, record=True)
+    times = jnp.linspace(0.0, T / alpha, samples + 1)
+    states = reference_solution(f, z_start, T / alpha, saveat_times=times)
     return normalize_state(states, alpha, NQ)
 
 

@@ -9,18 +9,9 @@ import numpy as np
 import pytest
 
 import reachkit.experiments.nori_frezza.nf_fig3  # noqa: F401  (registers nf-fig3)
-from reachkit import plants
 from reachkit.control.primitives.primitive_set import TABLE4_GAIN
 from reachkit.experiments import ExperimentConfig
-from reachkit.experiments.nori_frezza.nf_fig3 import (
-    NFFig3,
-    centre_jacobian,
-    elbow_inverse_kinematics,
-    intervals,
-    link_lengths,
-    pairwise_direction_change,
-    spinal_primitive_sets,
-)
+from reachkit.experiments.nori_frezza.nf_fig3 import NFFig3, intervals
 
 ID = "nf-fig3"
 INVARIANTS = {
@@ -121,38 +112,16 @@ def test_terminal_field_keeps_its_direction_and_grows_until_the_hold(arrays):
     assert arrays["constant/towards_fraction"].min() < 1.0
 
 
-def test_measure_helpers_on_synthetic_fields():
-    # Directions rotating by 0, 30, 90 deg: the largest pairwise change is 90.
-    angles = np.radians([0.0, 30.0, 90.0])
-    forces = np.stack([np.cos(angles), np.sin(angles)], -1)[:, None, :]
-    valid = np.ones((3, 1), bool)
-    np.testing.assert_allclose(pairwise_direction_change(forces, valid), [90.0])
-    valid[2] = False
-    np.testing.assert_allclose(pairwise_direction_change(forces, valid), [30.0])
-    # A linear field F = A (y - y_c) on a grid: the central differences recover A.
-    A = np.array([[-3.0, 1.0], [0.5, -2.0]])
-    xs = np.linspace(-1, 1, 5)
-    gx, gy = np.meshgrid(xs, xs)
-    positions = np.stack([gx.ravel(), gy.ravel()], -1)
-    field = (positions @ A.T)[None]
-    np.testing.assert_allclose(centre_jacobian(field, positions, 12)[0], A, atol=1e-12)
+def test_intervals_lists_the_runs_of_a_mask():
+    # The field measures themselves are tested in tests/analysis/test_fields.py.
     assert intervals(np.array([False, True, True, False, True]), np.linspace(0, 1, 5)) == (
         "[0.25, 0.50] and [1.00, 1.00] T"
     )
     assert intervals(np.zeros(3, bool), np.linspace(0, 1, 3)) == "never"
 
 
-def test_inverse_kinematics_and_inputs_are_validated():
-    arm = plants.get("nori_frezza_arm")
-    l1, l2 = link_lengths(arm)
-    np.testing.assert_allclose((l1, l2), (0.33, 0.34), atol=1e-12)
-    q = elbow_inverse_kinematics(arm, [[-0.00707107, 0.47376154]])
-    np.testing.assert_allclose(q[0], (np.pi / 4, np.pi / 2), atol=1e-7)
-    with pytest.raises(ValueError, match="outside the open workspace"):
-        elbow_inverse_kinematics(arm, [[1.0, 0.0]])
-    with pytest.raises(ValueError, match="positions"):
-        elbow_inverse_kinematics(arm, [0.1, 0.4])
-    with pytest.raises(ValueError, match="convergence_point"):
-        spinal_primitive_sets((0.0, 0.45, 0.0), 0.5)
+def test_the_grid_size_is_validated():
+    # The inverse kinematics and the primitive sets are tested with the library
+    # (tests/plants/test_inverse_kinematics.py, tests/control/primitives/).
     with pytest.raises(ValueError, match="n_grid must be odd"):
         NFFig3(n_grid=4).run(ExperimentConfig(quick=False))

@@ -8,23 +8,25 @@ import numpy as np
 
 from reachkit.experiments import ExperimentConfig
 from reachkit.experiments.nori_frezza.nf_fig4_table5 import NFFig4Table5
+from reachkit.report import FIELDS
 
 ID = "nf-fig4-table5"
 CHECK_NAMES = {
     "eq. 38 by Monte Carlo [standard errors]",
     "optimum beats random placements",
+    "random placements |det Lambda^-1| = 1",
+    "optimum attains Appendix F's minimum",
     "optimum |det Lambda| = 1",
     "Table 5 up to an orthogonal map",
     "equally spaced convergence points",
 }
-FIELDS = {"name", "kind", "claim", "measured", "tolerance", "passed", "note"}
 
 
 def test_invariants_pass_and_checks_json_has_the_keys(outcome):
     assert outcome.passed, outcome.failed_invariants
     records = json.loads((outcome.folder / "checks.json").read_text())
     assert {r["name"] for r in records} == CHECK_NAMES
-    assert all(FIELDS <= set(r) for r in records)
+    assert all(list(r) == list(FIELDS) for r in records)
     kinds = {r["name"]: r["kind"] for r in records}
     assert kinds["Table 5 up to an orthogonal map"] == "seed"
     assert kinds["equally spaced convergence points"] == "seed"

@@ -19,6 +19,7 @@ CHECK_NAMES = {
     "adapted members reach [rad]",
     "finite states",
     "same trajectories, only mu recomputed",
+    "recomputing mu is needed",
     "number of primitives",
 }
 

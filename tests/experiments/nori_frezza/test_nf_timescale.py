@@ -23,6 +23,7 @@ CHECK_NAMES = {
     "minimum jerk: torque scales as alpha^2",
     "combinators solve Appendix D's matrix equation",
     "sum_k lambda_k alpha_k^2 = alpha^2, sum_k lambda_k alpha_k = alpha",
+    "one primitives object for every alpha",
     "the same primitives for every alpha",
     "finite states",
     "primitives invariant except for the time scaling (after Prop. 6)",

@@ -1,4 +1,6 @@
-"""Joint-space PD control with optional gravity compensation."""
+"""Joint-space PD control with optional gravity compensation: along a joint
+reference from an outer controller (`JointPDTracker`, the law) or toward the
+task's target at rest (`JointPD`, the same law)."""
 
 from __future__ import annotations
 
@@ -9,13 +11,18 @@ from jax import Array
 from ...plants import AbstractMechanicalPlant
 from ...task import Task
 from .._controller import AbstractController
+from ..compose.cascade import AbstractInnerController
+from ..compose.reference import MotionReference, check_motion_reference
 
 
-class JointPD(AbstractController):
-    """tau = Kp (q*(t) - q) - Kd qd (+ g(q) when `gravity_compensation`).
+class JointPDTracker(AbstractInnerController):
+    """tau = Kp (q_d - q) + Kd (qd_d - qd) (+ g(q) when `gravity_compensation`).
 
-    The target q*(t) is the task's joint-space target schedule. Gains in
-    N m / rad and N m s / rad, scalars or one per joint.
+    The inner level of a cascade: it tracks a joint `MotionReference` (q_d [rad],
+    qd_d [rad/s]); the reference's acceleration is not used (a position
+    controller, as the robot's own in Hersch-Billard section 4). g(q) comes from
+    the controller's `model`. Gains in N m / rad and N m s / rad, scalars or one
+    per joint (stored as (nq,)).
     """
 
     model: AbstractMechanicalPlant
@@ -31,6 +38,49 @@ class JointPD(AbstractController):
         self.kd = jnp.broadcast_to(jnp.asarray(kd, jnp.float64), (model.nq,))
         self.gravity_compensation = gravity_compensation
 
+    def init(self, x0: Array, task: Task) -> None:
+        return None
+
+    def check_reference(self, reference) -> None:
+        check_motion_reference("JointPDTracker", reference, {"joint": self.model.nq})
+
+    def track(
+        self, state: None, x: Array, t: Array, reference: MotionReference
+    ) -> tuple[Array, None]:
+        q, qd = x[: self.model.nq], x[self.model.nq :]
+        tau = self.kp * (reference.position - q) + self.kd * (reference.velocity - qd)
+        if self.gravity_compensation:
+            tau = tau + self.model.gravity(q)
+        return tau, state
+
+
+class JointPD(AbstractController):
+    """tau = Kp (q*(t) - q) - Kd qd (+ g(q) when `gravity_compensation`).
+
+    The target q*(t) is the task's joint-space target schedule: `JointPDTracker`'s
+    law along the reference (q*(t), 0). Gains in N m / rad and N m s / rad,
+    scalars or one per joint.
+    """
+
+    tracker: JointPDTracker
+
+    def __init__(
+        self, model: AbstractMechanicalPlant, kp=100.0, kd=20.0, gravity_compensation: bool = True
+    ):
+        self.tracker = JointPDTracker(model, kp, kd, gravity_compensation)
+
+    @property
+    def model(self) -> AbstractMechanicalPlant:
+        return self.tracker.model
+
+    @property
+    def kp(self) -> Array:
+        return self.tracker.kp
+
+    @property
+    def kd(self) -> Array:
+        return self.tracker.kd
+
     def init(self, x0: Array, task: Task) -> Task:
         if task.space != "joint" or task.dim != self.model.nq:
             raise ValueError(
@@ -40,8 +90,8 @@ class JointPD(AbstractController):
         return task
 
     def step(self, state: Task, x: Array, t: Array) -> tuple[Array, Task]:
-        q, qd = x[: self.model.nq], x[self.model.nq :]
-        tau = self.kp * (state.target_at(t) - q) - self.kd * qd
-        if self.gravity_compensation:
-            tau = tau + self.model.gravity(q)
+        # qd_d = 0: Kd (0 - qd) is -Kd qd to the bit (IEEE negation is exact).
+        target = state.target_at(t)
+        zero = jnp.zeros_like(target)
+        tau, _ = self.tracker.track(None, x, t, MotionReference(target, zero, zero))
         return tau, state

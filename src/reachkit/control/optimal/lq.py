@@ -26,6 +26,7 @@ import numpy as np
 from jax import Array
 from jax.scipy.linalg import expm
 
+from ..._linalg import singular_value_rank
 from ..._validate import (
     check_finite,
     check_positive,
@@ -57,11 +58,13 @@ def controllability_gramian(A: Array, B: Array, T: Array, R: Array | None = None
 
 
 def _check_controllable(A: Array, B: Array, T: Array, R: Array) -> None:
-    """Raise ValueError unless the Gramian W_T of (A, B) has full rank n."""
+    """Raise ValueError unless the Gramian W_T of (A, B) has full rank n (reachkit's one
+    rank test, `reachkit._linalg`)."""
     if not is_concrete(A, B, T, R):
         return
-    singular = np.linalg.svd(np.asarray(controllability_gramian(A, B, T, R)), compute_uv=False)
-    rank = int(np.sum(singular > 1e-12 * singular.max()))
+    gramian = np.asarray(controllability_gramian(A, B, T, R))
+    singular = np.linalg.svd(gramian, compute_uv=False)
+    rank = singular_value_rank(singular, gramian.shape)
     if rank < A.shape[0]:
         raise ValueError(
             f"(A, B) must be controllable: the controllability Gramian W_T over T = "
@@ -151,6 +154,10 @@ class FixedFinalStateLQ(AbstractFixedFinalState):
     Accuracy: the blocks of e^{M T} grow as e^{mu T}, mu the largest real part of
     the eigenvalues of M, and z*(T) misses zf by about eps e^{2 mu T} |z|: 1e-12 for
     mu T < 5, the range of the seed's reaching problems (mu T = 14 loses 6 digits).
+    Controllability is decided by reachkit's one rank test on W_T (singular values
+    above n eps sigma_max, `reachkit._linalg`): a nearly uncontrollable pair passes
+    while cond(W_T) < 1 / (n eps), and its gains then carry relative errors up to
+    about cond(W_T) eps.
 
     Parameters
     ----------

@@ -42,6 +42,9 @@ from typing import Literal, NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .combinators import affine_combinators, check_solvability
+from .combinators import combinator_matrix as any_combinator_matrix
+
 Distribution = Literal["ball", "sphere"]
 
 __all__ = [
@@ -103,25 +106,23 @@ def combinator_matrix(points: ArrayLike) -> NDArray[np.float64]:
 
     Invertible iff z_f^k - z_f^{n+1}, k = 1..n, is a basis of R^n (eq. 17).
     """
-    p = _check_points(points)
-    return np.vstack([p.T, np.ones((1, p.shape[0]))])
+    return np.asarray(any_combinator_matrix(_check_points(points)))
 
 
 def combinators(points: ArrayLike, targets: ArrayLike) -> NDArray[np.float64]:
     """Combinators lambda(z_f) = Lambda^{-1} [z_f; 1] (eq. 19); they sum to one.
 
     ``targets`` has shape (n,) or (batch, n); the result has shape (n + 1,) or
-    (batch, n + 1). Raises ValueError if the points violate eq. (17).
+    (batch, n + 1) (`affine_combinators` on a placement). Raises ValueError if the
+    points violate eq. (17) (`check_solvability`, reachkit's one rank test).
     """
-    lam = combinator_matrix(points)
-    n = lam.shape[0] - 1
+    p = _check_points(points)
+    n = p.shape[1]
     z = np.asarray(targets, dtype=float)
     if z.shape[-1:] != (n,) or z.ndim not in (1, 2):
         raise ValueError(f"targets must have shape ({n},) or (batch, {n}), got {z.shape}")
-    if np.linalg.cond(lam) > 1e12:
-        raise ValueError("convergence points violate eq. (17): Lambda is (nearly) singular")
-    rhs = np.concatenate([z, np.ones(z.shape[:-1] + (1,))], axis=-1)
-    return np.linalg.solve(lam, rhs.T).T
+    check_solvability(p)
+    return np.asarray(affine_combinators(p, z))
 
 
 def convergence_error(weights: ArrayLike, errors: ArrayLike) -> NDArray[np.float64]:
@@ -288,9 +289,8 @@ def normalize_placement(points: ArrayLike) -> NDArray[np.float64]:
     """
     p = _check_points(points)
     n = p.shape[1]
+    check_solvability(p)
     det = abs(np.linalg.det(combinator_matrix(p)))
-    if not det > 0:
-        raise ValueError("points violate eq. (17): Lambda is singular")
     c = p.mean(axis=0)
     return c + (p - c) * det ** (-1.0 / n)
 

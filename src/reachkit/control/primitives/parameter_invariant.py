@@ -30,8 +30,9 @@ family, as the chain's inverse dynamics Y(q_s, qd_s, qdd_s) p at a fixed set of 
 design states s (`dynamics_coordinates`): two chains whose coordinates agree at enough
 generic states have the same dynamics, because the dynamics of the chains at hand span
 a space of finite dimension (3 for the planar 2-link arm, eq. (64)). mu(p) is then the
-solution of [theta^1 ... theta^H; 1 ... 1] mu = [theta(p); 1], and a chain outside the
-vertices' affine span is refused.
+solution of [theta^1 ... theta^H; 1 ... 1] mu = [theta(p); 1], eq. (19) in these
+coordinates (`affine_combinators`), and a chain outside the vertices' affine span is
+refused.
 """
 
 from __future__ import annotations
@@ -46,14 +47,10 @@ from jax import Array
 
 from ...plants import AbstractMechanicalPlant, plant_name
 from ...task import Task
-from .._controller import AbstractController
 from ..optimal.lq import AbstractFixedFinalState
-from .chain_primitives import ChainPrimitives, ChainPrimitivesState
+from .chain_primitives import AbstractPrimitiveController, ChainPrimitives, ChainPrimitivesState
+from .combinators import affine_combinators, affine_dimension
 from .primitive_set import ConstantGain, TerminalGain
-
-#: Relative residual below which a chain's dynamics count as an affine combination
-#: of the vertices' (coordinates are exact to rounding, about 1e-15).
-SPAN_RTOL = 1e-9
 
 
 class DesignStates(eqx.Module):
@@ -89,32 +86,28 @@ def dynamics_coordinates(chain: AbstractMechanicalPlant, design: DesignStates) -
     ).ravel()
 
 
-def spanning_vertices(coordinates, *, rtol: float = SPAN_RTOL) -> list[int]:
-    """Indices of rows of `coordinates` (N, D) that affinely span all of them: the
-    farthest pair first, then repeatedly the row farthest from the affine hull of
-    those chosen, until every row is within rtol * (largest spread) of it. The
-    number chosen is the family's affine dimension + 1 (H of Prop. 7)."""
+def spanning_vertices(coordinates) -> list[int]:
+    """Indices of H rows of `coordinates` (N, D) that affinely span all of them, H the
+    family's affine dimension + 1 (H of Prop. 7; the dimension is rank [theta; 1] - 1
+    by reachkit's one rank test, `affine_dimension`): the farthest pair first, then
+    repeatedly the row farthest from the affine hull of those chosen."""
     theta = np.asarray(coordinates, dtype=float)
     if theta.ndim != 2 or theta.shape[0] < 2:
         raise ValueError(f"need coordinates of at least 2 chains (N, D), got {theta.shape}")
-    distances = np.linalg.norm(theta[:, None] - theta[None], axis=-1)
-    first, second = np.unravel_index(np.argmax(distances), distances.shape)
-    scale = distances[first, second]
-    if scale == 0:
+    dimension = affine_dimension(theta)
+    if dimension == 0:
         raise ValueError("all the chains have the same dynamics: one vertex, no family")
-    chosen = [int(first), int(second)]
-    while True:
+    distances = np.linalg.norm(theta[:, None] - theta[None], axis=-1)
+    chosen = [int(i) for i in np.unravel_index(np.argmax(distances), distances.shape)]
+    while len(chosen) <= dimension:
         basis = theta[chosen[1:]] - theta[chosen[0]]
         offsets = theta - theta[chosen[0]]
         projection = np.linalg.lstsq(basis.T, offsets.T, rcond=None)[0].T @ basis
-        residual = np.linalg.norm(offsets - projection, axis=-1)
-        farthest = int(np.argmax(residual))
-        if residual[farthest] <= rtol * scale:
-            return chosen
-        chosen.append(farthest)
+        chosen.append(int(np.argmax(np.linalg.norm(offsets - projection, axis=-1))))
+    return chosen
 
 
-class ParameterInvariantPrimitives(AbstractController):
+class ParameterInvariantPrimitives(AbstractPrimitiveController):
     """The K H primitives Phi^{k,h} of Prop. 7 and the combinators lambda_k(x_f),
     mu_h(p) of eq. (32), as a controller of the chain whose combinators mu it holds.
 
@@ -129,7 +122,8 @@ class ParameterInvariantPrimitives(AbstractController):
 
     The controller starts with the combinators mu of vertex 1 (mu = e_1); use
     `for_chain(chain)` for the combinators of another chain of the family: only mu
-    changes, the primitives do not (Note 8).
+    changes, the primitives do not (Note 8). Tasks as for `ChainPrimitives`, target
+    jumps included (re-planned from the current state at each switch).
 
     Raises
     ------
@@ -171,7 +165,7 @@ class ParameterInvariantPrimitives(AbstractController):
         self.vertices = vertices
         self.design = design_states(vertices[0].nq) if design is None else design
         theta = jnp.stack([dynamics_coordinates(v, self.design) for v in vertices])
-        if len(spanning_vertices(theta)) != len(vertices):
+        if affine_dimension(theta) != len(vertices) - 1:
             raise ValueError(
                 "the vertices' dynamics are affinely dependent: some vertex is an affine "
                 "combination of the others, so the combinators mu are not unique; pick "
@@ -183,21 +177,23 @@ class ParameterInvariantPrimitives(AbstractController):
     def parameter_combinators(self, chain: AbstractMechanicalPlant) -> np.ndarray:
         """mu(p) (H,), sum 1, with sum_h mu_h theta^h = theta(p) (Prop. 7, eq. (65)).
 
-        Raises ValueError when the chain's dynamics are not an affine combination
-        of the vertices' (relative residual above SPAN_RTOL): its parameters lie
-        outside the family the vertices span.
+        mu is the least-squares solution of eq. (19) in the coordinates theta
+        (`affine_combinators`, exact for a chain of the family). Raises ValueError
+        when the chain's dynamics are not an affine combination of the vertices'
+        (theta(p) raises the rank of [theta^1 ... theta^H; 1 ... 1] by reachkit's one
+        rank test): its parameters lie outside the family the vertices span.
         """
         theta = np.asarray(dynamics_coordinates(chain, self.design))
+        vertices = np.asarray(self.vertex_coordinates)
         H = len(self.vertices)
-        system = np.vstack([np.asarray(self.vertex_coordinates).T, np.ones((1, H))])
-        rhs = np.append(theta, 1.0)
-        mu = np.linalg.lstsq(system, rhs, rcond=None)[0]
-        residual = np.linalg.norm(system @ mu - rhs) / np.linalg.norm(rhs)
-        if residual > SPAN_RTOL:
+        mu = np.asarray(affine_combinators(vertices, theta))
+        if affine_dimension(np.vstack([vertices, theta])) > H - 1:
+            residual = np.linalg.norm(mu @ vertices - theta) / np.linalg.norm(theta)
             raise ValueError(
                 f"the dynamics of {plant_name(chain)} are not an affine combination of the "
-                f"{H} vertices' dynamics (relative residual {residual:.2e} > {SPAN_RTOL:g}): "
-                "its parameters lie outside the family the vertices span"
+                f"{H} vertices' dynamics (relative residual {residual:.2e}; with them the "
+                f"vertices span {H} dimensions, not {H - 1}): its parameters lie outside "
+                "the family the vertices span"
             )
         return mu
 
@@ -234,8 +230,14 @@ class ParameterInvariantPrimitives(AbstractController):
         """sum_h mu_h Phi^{k,h} (K, m)."""
         return jnp.einsum("h,khm->km", self.mu, self.primitives(x0, x, t))
 
-    def init(self, x0: Array, task: Task) -> ChainPrimitivesState:
-        return self.linear.init(x0, task)
+    def validate(self, x0: Array, task: Task) -> None:
+        self.linear.validate(x0, task)
 
-    def step(self, state: ChainPrimitivesState, x: Array, t: Array):
-        return state.combinators @ self._weighted(state.x0, x, t), state
+    def plan(self, task: Task, segment: Array, t0: Array, x: Array) -> ChainPrimitivesState:
+        """The plan of `ChainPrimitives.plan`: the combinators lambda do not depend on the
+        chain, so target jumps re-plan as for section 5.1's primitives."""
+        return self.linear.plan(task, segment, t0, x)
+
+    def planned_control(self, state: ChainPrimitivesState, x: Array, t: Array) -> Array:
+        """u = sum_{k,h} lambda_k mu_h Phi^{k,h}(x0, x, t - t0) (m,) [N m], eq. (32)."""
+        return state.combinators @ self._weighted(state.x0, x, t - state.t0)

@@ -22,7 +22,14 @@ from jax import Array
 from scipy.optimize import linprog
 
 from ..._validate import check_finite, check_shape, is_concrete
-from ..optimal.lq import AbstractFixedFinalState, FixedFinalStateLQ, MinimumJerk
+from ..optimal.lq import (
+    AbstractFixedFinalState,
+    FixedFinalStateLQ,
+    MinimumJerk,
+    integrator_chain,
+    minimum_energy,
+)
+from .combinators import affine_combinators, check_solvability, combinator_matrix
 
 #: The constant feedback gain G of Table 4 (m = 2, n = 4), acting on the error in
 #: [x_P, y_P, x_P', y_P']: a stiffness (N/m per unit mass) and a viscosity block,
@@ -74,30 +81,6 @@ class TerminalGain(eqx.Module):
         return self.problem.feedback_gain(jnp.minimum(t, self.problem.T - self.min_horizon))
 
 
-def _affine_matrix(points: Array) -> Array:
-    """Lambda = [points^T; 1 ... 1] ((p + 1), K) of eq. (19)."""
-    return jnp.vstack([points.T, jnp.ones((1, points.shape[0]))])
-
-
-def _check_convergence_points(task_points: np.ndarray) -> None:
-    """K >= p + 1 points satisfying Prop. 5's condition (17), else ValueError."""
-    K, p = task_points.shape
-    if K < p + 1:
-        raise ValueError(
-            f"{K} convergence points cannot reach a {p}-dimensional space: the combinator "
-            f"system (15) [zf^1 ... zf^K; 1 ... 1] lambda = [zf; 1] is rank-deficient "
-            f"(rank <= {K} < {p + 1} equations); with combinators that sum to one, Prop. 5 "
-            f"needs K >= n + 1 = {p + 1} (Props. 1 and 8 bound any solution below by n)"
-        )
-    rank = np.linalg.matrix_rank(np.asarray(_affine_matrix(jnp.asarray(task_points))))
-    if rank < p + 1:
-        raise ValueError(
-            f"the convergence points violate the solvability condition (17) of Prop. 5: "
-            f"the differences zf^k - zf^K span a {rank - 1}-dimensional space, not R^{p} "
-            f"(the points are affinely dependent; [zf^k; 1] has rank {rank} < {p + 1})"
-        )
-
-
 class PrimitiveSet(eqx.Module):
     """K motion primitives for z' = A z + B v with convergence points zf^k (section 4).
 
@@ -122,7 +105,7 @@ class PrimitiveSet(eqx.Module):
     problem: AbstractFixedFinalState
     convergence_points: Array
     output_matrix: Array
-    combinator_map: Array
+    task_points: Array
     feedback: ConstantGain | TerminalGain | None
     free_term: FreeTerm | None
 
@@ -142,7 +125,7 @@ class PrimitiveSet(eqx.Module):
         C = jnp.eye(n) if output_matrix is None else jnp.asarray(output_matrix, jnp.float64)
         check_shape("output_matrix", C, (None, n))
         if is_concrete(points, C):
-            _check_convergence_points(np.asarray(points @ C.T))
+            check_solvability(points @ C.T)
         if feedback is not None and not isinstance(feedback, ConstantGain | TerminalGain):
             feedback = ConstantGain(jnp.asarray(feedback, jnp.float64))
         if feedback is not None:
@@ -150,7 +133,7 @@ class PrimitiveSet(eqx.Module):
         self.problem = problem
         self.convergence_points = points
         self.output_matrix = C
-        self.combinator_map = jnp.linalg.pinv(_affine_matrix(points @ C.T))
+        self.task_points = points @ C.T
         self.feedback = feedback
         self.free_term = free_term
 
@@ -158,9 +141,9 @@ class PrimitiveSet(eqx.Module):
         """lambda (K,) with sum 1 and sum_k lambda_k C zf^k = target (p,), eq. (15).
 
         For K = p + 1 the unique solution of eq. (19), lambda = Lambda^-1 [target; 1];
-        for K > p + 1 the minimum-norm solution.
+        for K > p + 1 the minimum-norm solution (`affine_combinators` of the C zf^k).
         """
-        return self.combinator_map @ jnp.append(target, 1.0)
+        return affine_combinators(self.task_points, target)
 
     def nonnegative_combinators(self, target) -> np.ndarray:
         """lambda >= 0 (K,) with sum 1 reaching `target` (p,) (Note 6), by linear
@@ -173,7 +156,7 @@ class PrimitiveSet(eqx.Module):
         K = self.convergence_points.shape[0]
         result = linprog(
             np.zeros(K),
-            A_eq=np.asarray(_affine_matrix(self.convergence_points @ self.output_matrix.T)),
+            A_eq=np.asarray(combinator_matrix(self.task_points)),
             b_eq=np.append(target, 1.0),
             bounds=(0.0, None),
             method="highs",
@@ -219,10 +202,57 @@ def table4_primitives(T, *, feedback=None) -> PrimitiveSet:
     eq. (42) on the position, and Table 4's constant gain G unless `feedback` is given
     (e.g. a `TerminalGain` for Note 7's time-varying gain).
     """
-    problem = MinimumJerk(2, T)
-    return PrimitiveSet(
-        problem,
-        TABLE4_CONVERGENCE_POINTS,
-        output_matrix=jnp.eye(2, 4),
-        feedback=TABLE4_GAIN if feedback is None else feedback,
+    return _planar_minimum_jerk(
+        T, TABLE4_CONVERGENCE_POINTS, TABLE4_GAIN if feedback is None else feedback
     )
+
+
+def _planar_minimum_jerk(T, convergence_points, feedback) -> PrimitiveSet:
+    """Table 4's construction: minimum jerk on y'' = v (`MinimumJerk(2, T)`), the
+    combinators on the position (output matrix eye(2, 4)), the given points and G."""
+    return PrimitiveSet(
+        MinimumJerk(2, T), convergence_points, output_matrix=jnp.eye(2, 4), feedback=feedback
+    )
+
+
+def feedforward_primitives(T) -> PrimitiveSet:
+    """Table 4's three minimum-jerk primitives zeta^k without feedback (section 4.1, eq. (23)):
+    v = sum_k lambda_k zeta^k(z0, t), the same convergence points and combinators (42)
+    as `table4_primitives`, G = 0."""
+    return _planar_minimum_jerk(T, TABLE4_CONVERGENCE_POINTS, None)
+
+
+def terminal_gain(T) -> TerminalGain:
+    """Note 7's time-varying gain for the linearized hand y'' = v: the fixed-final-state
+    LQ feedback G(t) = R^-1 B^T F12(T - t)^-1 F11(T - t) with Q = 0, R = I, which drives
+    the error eta = z - z_d to 0 at T (per axis G = -[6 / tau^2, 4 / tau], tau = T - t).
+
+    The minimum-jerk problem (`MinimumJerk`) has no such gain: its state is the
+    triple integrator's [y, y', y''] and the primitives feed back z = [y, y'] only,
+    so the error is annihilated with the double integrator's minimum-energy gain.
+    """
+    return TerminalGain(minimum_energy(*integrator_chain(2, 2), T))
+
+
+def spinal_primitive_sets(convergence_point, T: float, spacing: float = 0.1):
+    """Two `PrimitiveSet`s, keyed "constant" (Table 4's G) and "terminal" (Note 7's G(t),
+    `terminal_gain`), whose primitive k = 0 is the minimum-jerk primitive of Table 4's
+    construction (`MinimumJerk(2, T)`, output matrix eye(2, 4)) converging to
+    z_f = [convergence_point, 0] (2,) [m]: the primitive whose spinal field eq. (43)
+    section 8 draws in Fig. 3.
+
+    The set's two other points (convergence_point + spacing e_x, + spacing e_y) only
+    make its combinators well posed (K = 3 affinely independent points); row 0 of
+    `primitives` does not depend on them. G(t) is `TerminalGain` of the minimum-energy
+    double integrator (Q = 0, R = I): `MinimumJerk` has no closed-loop gain of the
+    double integrator's state, and the seed names no Q, R for Note 7.
+
+    Raises ValueError for a convergence point that is not a finite (2,) position.
+    """
+    y_c = np.asarray(convergence_point, dtype=float)
+    check_shape("convergence_point", y_c, (2,))
+    check_finite("convergence_point", y_c)
+    points = np.stack([y_c, y_c + [spacing, 0.0], y_c + [0.0, spacing]])
+    z_f = np.concatenate([points, np.zeros_like(points)], -1)
+    feedbacks = {"constant": ConstantGain(jnp.asarray(TABLE4_GAIN)), "terminal": terminal_gain(T)}
+    return {gain: _planar_minimum_jerk(T, z_f, feedback) for gain, feedback in feedbacks.items()}

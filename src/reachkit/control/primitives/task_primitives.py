@@ -36,11 +36,10 @@ from jax import Array
 from ..._validate import check_finite, check_shape, is_concrete
 from ...plants import AbstractMechanicalPlant, plant_name
 from ...task import Task
-from .._controller import AbstractController
 from ..baselines.feedback_linearization import (
     SecondaryTask,
     _check_chain,
-    io_linearization,
+    io_linearizing_torque,
     output_state,
 )
 from ..optimal.lq import (
@@ -49,7 +48,14 @@ from ..optimal.lq import (
     integrator_chain,
     minimum_energy,
 )
-from .chain_primitives import ChainPrimitives, basis_convergence_points, check_planned_task
+from .chain_primitives import (
+    AbstractPrimitiveController,
+    ChainPrimitives,
+    arrival_target,
+    basis_convergence_points,
+    check_planned_task,
+)
+from .combinators import affine_dimension
 from .convergence_points import optimal_convergence_points
 from .primitive_set import (
     TABLE4_CONVERGENCE_POINTS,
@@ -145,21 +151,20 @@ def affine_hull_basis(points) -> np.ndarray:
     K points (K, n): span(z_f^k - z_f^K), the left side of eq. (18).
 
     Raises ValueError when the points are affinely dependent (the differences span
-    fewer than K - 1 dimensions) or K < 2.
+    fewer than K - 1 dimensions: `affine_dimension`, reachkit's one rank test) or
+    K < 2.
     """
     points = np.asarray(points, dtype=float)
     if points.ndim != 2 or points.shape[0] < 2:
         raise ValueError(f"points must be (K, n) with K >= 2, got shape {points.shape}")
     check_finite("points", points)
-    differences = points[:-1] - points[-1]
-    _, singular, vt = np.linalg.svd(differences, full_matrices=False)
-    rank = int(np.sum(singular > 1e-10 * max(1.0, singular.max())))
-    if rank < differences.shape[0]:
+    dimension = affine_dimension(points)
+    if dimension < points.shape[0] - 1:
         raise ValueError(
             f"the {points.shape[0]} points are affinely dependent: their differences "
-            f"z_f^k - z_f^K span {rank} < {differences.shape[0]} dimensions"
+            f"z_f^k - z_f^K span {dimension} < {points.shape[0] - 1} dimensions"
         )
-    return vt
+    return np.linalg.svd(points[:-1] - points[-1], full_matrices=False)[2]
 
 
 def affine_hull_primitive_set(
@@ -204,26 +209,77 @@ def affine_hull_primitive_set(
 
 
 class TaskPrimitiveState(eqx.Module):
-    """The output state z0 (2p,) at t = 0, the final output state z_f (2p,) the
-    primitives aim at, and its combinators lambda (K,)."""
+    """The state of the task-oriented primitive controllers (`TaskPrimitiveController`,
+    `TimeScaledTaskController`): the task, its segment in force (int), the time t0 [s]
+    the primitives were (re-)planned at, the output state z0 (2p,) at t0, the final
+    output state z_f (2p,) they aim at, and its combinators lambda (K,)."""
 
+    task: Task
+    segment: Array
+    t0: Array
     z0: Array
     final_state: Array
     combinators: Array
 
 
-def final_output_state(task: Task, T) -> Array:
-    """z_f = [y_f; y'_f] (2p,) of the task's first segment at the primitives' T.
+def final_output_state(task: Task, T, segment=0, t0=0.0) -> Array:
+    """z_f = [y_f; y'_f] (2p,) for primitives started at t0 [s] toward the task's
+    `segment` (default: the first, at t0 = 0) that last T [s]: the target at t0 + T.
 
     A `Task.reach(y_f, T)` gives z_f = [y_f; 0] (rest at the end); a
     `Task.moving(start, velocity, T)` gives z_f = [start + velocity T; velocity]:
     the hand meets the moving target at T with the target's velocity
     (interception). The final hand velocity is thus the segment's target velocity.
     """
-    return jnp.concatenate([task.targets[0] + task.velocities[0] * T, task.velocities[0]])
+    return jnp.concatenate(arrival_target(task, segment, t0 + T))
 
 
-class TaskPrimitiveController(AbstractController):
+def check_output_task(
+    controller: str,
+    model: AbstractMechanicalPlant,
+    task: Task,
+    movement_time: Array,
+    hint: str = "",
+) -> None:
+    """`check_planned_task` for an output-space task of the model's dimension p."""
+    p = model.ny
+    if task.space != "output" or task.dim != p:
+        raise ValueError(
+            f"{controller} needs an output-space task of dimension {p} for "
+            f"{plant_name(model)}, got a {task.space} task of dimension {task.dim}"
+        )
+    check_planned_task(controller, task, movement_time, hint)
+
+
+class AbstractTaskOrientedController(AbstractPrimitiveController):
+    """What the task-oriented primitive controllers share (section 6.1.2): the state
+    z = [y, y'] of the input-output linearized chain y'' = v (eq. (35)) and the
+    linearizing feedback u = alpha(x) v + beta(x) (eq. (34)), with the redundancy
+    options of Note 10 (`io_linearization`)."""
+
+    model: eqx.AbstractVar[AbstractMechanicalPlant]
+    primitives: eqx.AbstractVar[eqx.Module]
+    null_damping: eqx.AbstractVar[float]
+    secondary: eqx.AbstractVar[SecondaryTask | None]
+    secondary_gains: eqx.AbstractVar[tuple[float, float]]
+
+    def linear_state(self, x: Array) -> Array:
+        """z = [h(q); J(q) qd] (2p,) [m, m/s] of the plant state x (Table 3)."""
+        return output_state(self.model, x)
+
+    def linearizing_torque(self, x: Array, v: Array) -> Array:
+        """u = alpha(x) v + beta(x) (m,) [N m] for the output acceleration v (p,), eq. (34)."""
+        return io_linearizing_torque(
+            self.model,
+            x,
+            v,
+            null_damping=self.null_damping,
+            secondary=self.secondary,
+            secondary_gains=self.secondary_gains,
+        )
+
+
+class TaskPrimitiveController(AbstractTaskOrientedController):
     """Task-oriented motion primitives, Nori-Frezza eqs. (33), (36) and (41).
 
     z = output_state(model, x) = [y, J qd] and v = sum_k lambda_k(z_f) phi^k(z0, z, t)
@@ -236,9 +292,11 @@ class TaskPrimitiveController(AbstractController):
     set's output matrix: the full z_f for `task_primitive_set` (2p + 1 points),
     the position y_f for Table 4's three points (which end at rest: a nonzero
     target velocity is refused), the projection onto the hull for
-    `affine_hull_primitive_set`. The task must have one segment (the primitives
-    are planned once from z0 at t = 0: target jumps are refused) and, when both
-    are concrete, a duration equal to the primitives' T.
+    `affine_hull_primitive_set`. When both are concrete, the task's duration must
+    equal the primitives' T. Target jumps re-plan: at a switch the primitives restart
+    from the current output state, z0 := z(t), t0 := t, toward the new segment's
+    target z_f = `final_output_state(task, T, segment, t0)` (a moving one where it is
+    at t0 + T), and are evaluated at t - t0 (Note 1).
 
     Redundant chains (p < m, Note 10): `null_damping` kn [1/s] damps the joint
     velocity in the null space of J, or `secondary` (q -> y_hat (m - p,)) is
@@ -270,40 +328,33 @@ class TaskPrimitiveController(AbstractController):
         """lambda (K,) for the final output state z_f (2p,): those of C z_f, eq. (15)."""
         return self.primitives.combinators(self.primitives.output_matrix @ z_f)
 
-    def init(self, x0: Array, task: Task) -> TaskPrimitiveState:
+    def validate(self, x0: Array, task: Task) -> None:
         p = self.model.ny
-        if task.space != "output" or task.dim != p:
-            raise ValueError(
-                f"TaskPrimitiveController needs an output-space task of dimension "
-                f"{p} for {plant_name(self.model)}, got a {task.space} task of "
-                f"dimension {task.dim}"
-            )
-        check_planned_task("TaskPrimitiveController", task, self.T)
+        check_output_task("TaskPrimitiveController", self.model, task, self.T)
         C = self.primitives.output_matrix
         if is_concrete(task.velocities, C):
             blind = np.allclose(np.asarray(C)[:, p:], 0.0)
-            if blind and np.any(np.asarray(task.velocities[0]) != 0):
+            if blind and np.any(np.asarray(task.velocities) != 0):
                 raise ValueError(
                     "these primitives end at rest (their combinators see only the position): "
                     "a moving target's final velocity needs 2p + 1 points in z-space "
                     "(task_primitive_set)"
                 )
-        z_f = final_output_state(task, self.T)
-        return TaskPrimitiveState(output_state(self.model, x0), z_f, self.combinators(z_f))
+        check_shape("x0", x0, (self.model.nx,))
 
-    def step(
-        self, state: TaskPrimitiveState, x: Array, t: Array
-    ) -> tuple[Array, TaskPrimitiveState]:
-        z = output_state(self.model, x)
-        v = state.combinators @ self.primitives.primitives(state.z0, z, t)
-        alpha, beta = io_linearization(
-            self.model,
-            x,
-            null_damping=self.null_damping,
-            secondary=self.secondary,
-            secondary_gains=self.secondary_gains,
+    def plan(self, task: Task, segment: Array, t0: Array, x: Array) -> TaskPrimitiveState:
+        """The primitives started from the output state of x (2 m,) at t0 [s] toward the
+        target of `segment`, reached at t0 + T (`final_output_state`)."""
+        z_f = final_output_state(task, self.T, segment, t0)
+        return TaskPrimitiveState(
+            task, segment, t0, self.linear_state(x), z_f, self.combinators(z_f)
         )
-        return alpha @ v + beta, state
+
+    def planned_control(self, state: TaskPrimitiveState, x: Array, t: Array) -> Array:
+        """u = alpha(x) v + beta(x) (m,) [N m], v = sum_k lambda_k phi^k(z0, z, t - t0)."""
+        z = self.linear_state(x)
+        v = state.combinators @ self.primitives.primitives(state.z0, z, t - state.t0)
+        return self.linearizing_torque(x, v)
 
 
 def inverse_kinematics_state(

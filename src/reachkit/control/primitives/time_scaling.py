@@ -77,23 +77,51 @@ s = alpha t: w(s) = D_alpha z(s / alpha) obeys the alpha = 1 closed loop from D_
 
 `TimeScaledController` runs (63) on a chain through eq. (28), u = M(q) v + C qd + N
 (Prop. 6, eq. (30)), for a joint-space reach in T / alpha.
+
+Note 9: "Since the input to output feedback linearization leads to a double
+integrator, results in section 5.2 can be applied to solve problem 2 with arbitrary
+execution time." `TimeScaledTaskController` does so: the same construction on the
+p-dimensional double integrator y'' = v of eq. (35), z = [y, y'] (nq = p, K = 2p + 2
+primitives), through u = alpha(x) v + beta(x) (eq. (34)), so that
+Phi^k(x0, x, alpha t) = alpha(x) phi^k(z0, z, alpha t) + beta(x) (eq. (36)) drive the
+task output to z_f in T / alpha. Both controllers share `AbstractTimeScaledController`
+and differ only in z(x) and the linearizing feedback; both re-plan at target jumps.
 """
 
 from __future__ import annotations
+
+import abc
 
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
+from ..._linalg import singular_value_rank
 from ..._validate import check_finite, check_positive, check_shape, is_concrete
 from ...plants import AbstractMechanicalPlant, check_mechanical, plant_name
 from ...task import Task
-from .._controller import AbstractController
-from ..baselines.feedback_linearization import state_linearizing_torque
+from ..baselines.feedback_linearization import (
+    SecondaryTask,
+    _check_chain,
+    _check_secondary,
+    state_linearizing_torque,
+)
 from ..optimal.lq import AbstractFixedFinalState, double_integrator_problem
-from .chain_primitives import ChainPrimitivesState, check_joint_task, joint_final_state
+from .chain_primitives import (
+    AbstractPrimitiveController,
+    ChainPrimitivesState,
+    check_joint_task,
+    joint_arrival_state,
+    joint_final_state,
+)
 from .primitive_set import ConstantGain, TerminalGain
+from .task_primitives import (
+    AbstractTaskOrientedController,
+    TaskPrimitiveState,
+    check_output_task,
+    final_output_state,
+)
 
 
 def seed_time_scales(n: int) -> Array:
@@ -129,8 +157,9 @@ def combinator_rhs(zf: Array, alpha: Array) -> Array:
     return jnp.concatenate([jnp.stack([alpha**2, alpha]), alpha**2 * zf[:nq], alpha * zf[nq:]])
 
 
-def check_time_scaled_choice(scales, convergence_points, *, rcond: float = 1e-10) -> None:
-    """Raise ValueError unless Appendix D's matrix is square and invertible."""
+def check_time_scaled_choice(scales, convergence_points) -> None:
+    """Raise ValueError unless Appendix D's matrix is square and invertible (full rank
+    n + 2 by reachkit's one rank test, `reachkit._linalg`)."""
     scales = np.asarray(scales, dtype=float)
     points = np.asarray(convergence_points, dtype=float)
     if points.ndim != 2 or points.shape[1] % 2:
@@ -150,7 +179,7 @@ def check_time_scaled_choice(scales, convergence_points, *, rcond: float = 1e-10
         raise ValueError(f"the scales alpha_k must be finite and > 0, got {scales.tolist()}")
     matrix = np.asarray(time_scaled_combinator_matrix(scales, points))
     singular = np.linalg.svd(matrix, compute_uv=False)
-    if singular.min() <= rcond * singular.max():
+    if singular_value_rank(singular, matrix.shape) < n + 2:
         raise ValueError(
             "the time-scaled combinator matrix of Appendix D "
             "[alpha_k^2; alpha_k; alpha_k^2 q_f^k; alpha_k qd_f^k] is singular "
@@ -341,7 +370,64 @@ class TimeScaledPrimitives(eqx.Module):
         return model.mass_matrix(q) @ self.control(x0, x, t, xf, alpha) + model.bias(q, qd)
 
 
-class TimeScaledController(AbstractController):
+def check_time_scale(
+    model: AbstractMechanicalPlant, primitives: TimeScaledPrimitives, alpha, dimension: int, what
+) -> Array:
+    """alpha as a float64 scalar, after checking that `primitives` are `TimeScaledPrimitives`
+    (else TypeError) on a double integrator of `dimension` degrees of freedom, which
+    `what` names for the model (else ValueError), and that alpha is a finite scalar > 0."""
+    if not isinstance(primitives, TimeScaledPrimitives):
+        raise TypeError(f"primitives must be TimeScaledPrimitives, got {type(primitives).__name__}")
+    if primitives.nq != dimension:
+        raise ValueError(
+            f"the primitives act on a double integrator with nq = {primitives.nq}, but "
+            f"{plant_name(model)} has {what}"
+        )
+    alpha = jnp.asarray(alpha, jnp.float64)
+    check_shape("alpha (time scale)", alpha, ())
+    check_finite("alpha (time scale)", alpha)
+    check_positive("alpha (time scale)", alpha)
+    return alpha
+
+
+class AbstractTimeScaledController(AbstractPrimitiveController):
+    """Time-scaled primitives (Prop. 6, Appendix D) on a feedback-linearized chain: what
+    the joint-space (`TimeScaledController`) and the task-space
+    (`TimeScaledTaskController`, Note 9) variants share.
+
+    A linearizing feedback u = `linearizing_torque(x, v)` makes the chain a double
+    integrator with state z = `linear_state(x)` (eq. (29) or (35)); on it
+    v = sum_k lambda_k(z_f, alpha) phi^k(z0, z, alpha (t - t0)) (eq. (63)) reaches z_f
+    at t0 + T / alpha. The primitives are fixed; only the combinators depend on the
+    target and on alpha. At a target jump the primitives restart from z0 := z(t),
+    t0 := t (`replan_at_switch`).
+    """
+
+    primitives: eqx.AbstractVar[TimeScaledPrimitives]
+    alpha: eqx.AbstractVar[Array]
+
+    @abc.abstractmethod
+    def linear_state(self, x: Array) -> Array:
+        """z (2 nq,) of the linearized double integrator for the plant state x."""
+
+    @abc.abstractmethod
+    def linearizing_torque(self, x: Array, v: Array) -> Array:
+        """The torque u (m,) [N m] that gives the double integrator the input v."""
+
+    @property
+    def movement_time(self) -> Array:
+        """T / alpha (s), the duration of the time-scaled movement."""
+        return self.primitives.T / self.alpha
+
+    def planned_control(self, state: eqx.Module, x: Array, t: Array) -> Array:
+        """u (m,) [N m] for v = sum_k lambda_k phi^k(z0, z, alpha (t - t0)) of the plan."""
+        phi = self.primitives.primitives(
+            state.z0, self.linear_state(x), self.alpha * (t - state.t0)
+        )
+        return self.linearizing_torque(x, state.combinators @ phi)
+
+
+class TimeScaledController(AbstractTimeScaledController):
     """u = M(q) v + C qd + N with v = sum_k lambda_k(x_f, alpha) phi^k(x0, x, alpha t):
     the time-scaled primitives of Prop. 6 (eqs. (28), (30), (63)) on a chain.
 
@@ -359,10 +445,11 @@ class TimeScaledController(AbstractController):
     alpha: the time scale, > 0 (scalar); it may be traced (jit, vmap over alpha).
 
     Task: `Task.reach(target, T / alpha, space="joint")` with target x_f = [q_f, qd_f]
-    (2 m,) or q_f (m,), meaning x_f = [q_f, 0] (as for `ChainPrimitives`). The task
-    must have one target segment (no re-planning on jumps); its duration must equal
-    T / alpha when both are concrete. Beyond T / alpha the primitives extrapolate and
-    mean nothing.
+    (2 m,) or q_f (m,), meaning x_f = [q_f, 0] (as for `ChainPrimitives`); its
+    duration must equal T / alpha when both are concrete. Target jumps re-plan as for
+    `ChainPrimitives`: from a switch at t0 the primitives restart from x(t0) and run at
+    alpha (t - t0), reaching the new target (a moving one where it is then) at
+    t0 + T / alpha. Beyond that the primitives extrapolate and mean nothing.
 
     Raises
     ------
@@ -378,25 +465,9 @@ class TimeScaledController(AbstractController):
 
     def __init__(self, model: AbstractMechanicalPlant, primitives: TimeScaledPrimitives, alpha):
         check_mechanical("model", model)
-        if not isinstance(primitives, TimeScaledPrimitives):
-            raise TypeError(
-                f"primitives must be TimeScaledPrimitives, got {type(primitives).__name__}"
-            )
-        if primitives.nq != model.nq:
-            raise ValueError(
-                f"the primitives act on a double integrator with nq = {primitives.nq}, but "
-                f"{plant_name(model)} has m = {model.nq} joints"
-            )
-        alpha = jnp.asarray(alpha, jnp.float64)
-        check_shape("alpha (time scale)", alpha, ())
-        check_finite("alpha (time scale)", alpha)
-        check_positive("alpha (time scale)", alpha)
-        self.model, self.primitives, self.alpha = model, primitives, alpha
-
-    @property
-    def movement_time(self) -> Array:
-        """T / alpha (s), the duration of the time-scaled movement."""
-        return self.primitives.T / self.alpha
+        what = f"m = {model.nq} joints"
+        self.alpha = check_time_scale(model, primitives, alpha, model.nq, what)
+        self.model, self.primitives = model, primitives
 
     def final_state(self, target: Array) -> Array:
         """x_f (2 m,) from a target x_f (2 m,) or q_f (m,) (then qd_f = 0)."""
@@ -406,26 +477,119 @@ class TimeScaledController(AbstractController):
         """lambda(x_f, alpha) (n + 2,) of Appendix D's matrix equation."""
         return self.primitives.combinators(self.final_state(target), self.alpha)
 
+    def linear_state(self, x: Array) -> Array:
+        """z = x = [q, qd] (eq. (29))."""
+        return x
+
+    def linearizing_torque(self, x: Array, v: Array) -> Array:
+        """u = M(q) v + C qd + N (m,) [N m], eq. (28)."""
+        return state_linearizing_torque(self.model, x, v)
+
     def control(self, x0: Array, x: Array, t: Array, target: Array) -> Array:
         """u = M(q) v + C qd + N (m,) [N m], v = sum_k lambda_k phi^k(x0, x, alpha t)."""
         v = self.combinators(target) @ self.primitives.primitives(x0, x, self.alpha * t)
-        return state_linearizing_torque(self.model, x, v)
+        return self.linearizing_torque(x, v)
 
-    def init(self, x0: Array, task: Task) -> ChainPrimitivesState:
-        m = self.model.nq
+    def validate(self, x0: Array, task: Task) -> None:
         hint = ", T / alpha: reach with Task.reach(target, T / alpha, ...)"
-        check_joint_task("TimeScaledController", m, task, self.movement_time, hint)
-        x0 = jnp.asarray(x0, jnp.float64)
-        check_shape("x0", x0, (2 * m,))
-        return ChainPrimitivesState(x0, self.combinators(task.targets[0]))
+        check_joint_task("TimeScaledController", self.model.nq, task, self.movement_time, hint)
+        check_shape("x0", x0, (self.model.nx,))
 
-    def step(self, state: ChainPrimitivesState, x: Array, t: Array):
-        v = state.combinators @ self.primitives.primitives(state.x0, x, self.alpha * t)
-        return state_linearizing_torque(self.model, x, v), state
+    def plan(self, task: Task, segment: Array, t0: Array, x: Array) -> ChainPrimitivesState:
+        """The primitives started from x (2 m,) at t0 [s] toward the target of `segment`,
+        reached at t0 + T / alpha (`joint_arrival_state`)."""
+        x_f = joint_arrival_state(self.model.nq, task, segment, t0 + self.movement_time)
+        return ChainPrimitivesState(task, segment, t0, x, self.combinators(x_f))
+
+
+class TimeScaledTaskController(AbstractTaskOrientedController, AbstractTimeScaledController):
+    """Time-scaled task-oriented primitives (Note 9): Prop. 6's primitives on the input
+    to output linearized chain, u = alpha(x) v + beta(x) (eq. (34)) with
+    v = sum_k lambda_k(z_f, alpha) phi^k(z0, z, alpha t) (eq. (63)) on y'' = v, z = [y, y']
+    (eq. (35)): one fixed set of 2p + 2 primitives drives the task output to z_f in
+    T / alpha for every alpha.
+
+    (alpha(x) of eq. (34) is the linearizing gain; the time scale is the field `alpha`.)
+    As for `TimeScaledController` the lambda_k do not sum to one, so the torque is formed
+    as alpha(x) v + beta(x); as 2p + 3 task-oriented primitives (eq. (36)) it is
+    sum_k w_k Phi^k(x0, x, alpha t), Phi^k = alpha(x) phi^k + beta(x), with Appendix D's
+    extra primitive Phi^{K+1} = beta(x) weighted 1 - sum_k lambda_k.
+
+    Parameters
+    ----------
+    model: the controller's chain model (p = model.ny <= m = model.nq); the simulated
+        plant may differ from it.
+    primitives: `TimeScaledPrimitives` on the p-dimensional double integrator (35)
+        (nq = p, state z = [y, y'] [m, m/s]), with or without feedback.
+    alpha: the time scale, > 0 (scalar); it may be traced.
+    null_damping, secondary, secondary_gains: redundant chains (p < m, Note 10), as
+        for `TaskPrimitiveController` (`io_linearization`).
+
+    Task: an output-space task of dimension p with duration T / alpha (checked when
+    concrete): `Task.reach(y_f, T / alpha)` gives z_f = [y_f; 0], a moving target
+    z_f = [its position at T / alpha; its velocity] (`final_output_state`). Target
+    jumps re-plan: from a switch at t0 the primitives restart from z(t0) and run at
+    alpha (t - t0), reaching the new target at t0 + T / alpha.
+
+    Raises
+    ------
+    TypeError: a model that is not a mechanical plant, primitives that are not
+        `TimeScaledPrimitives`, a secondary task that is not a function.
+    ValueError: p > m, primitives for another output dimension, alpha not a finite
+        positive scalar, a secondary task of the wrong shape or for p = m.
+    """
+
+    model: AbstractMechanicalPlant
+    primitives: TimeScaledPrimitives
+    alpha: Array
+    null_damping: float
+    secondary: SecondaryTask | None = eqx.field(static=True)
+    secondary_gains: tuple[float, float]
+
+    def __init__(
+        self,
+        model: AbstractMechanicalPlant,
+        primitives: TimeScaledPrimitives,
+        alpha,
+        *,
+        null_damping: float = 0.0,
+        secondary: SecondaryTask | None = None,
+        secondary_gains: tuple[float, float] = (100.0, 20.0),
+    ):
+        _check_chain(model)
+        if secondary is not None:
+            _check_secondary(model, secondary)
+        what = f"a task output of dimension p = {model.ny} (z = [y, y'], eq. (35))"
+        self.alpha = check_time_scale(model, primitives, alpha, model.ny, what)
+        self.model, self.primitives = model, primitives
+        self.null_damping = null_damping
+        self.secondary = secondary
+        self.secondary_gains = secondary_gains
+
+    def combinators(self, z_f: Array) -> Array:
+        """lambda(z_f, alpha) (2p + 2,) of Appendix D's matrix equation for z_f (2p,)."""
+        return self.primitives.combinators(z_f, self.alpha)
+
+    def validate(self, x0: Array, task: Task) -> None:
+        hint = ", T / alpha: reach with Task.reach(y_f, T / alpha)"
+        name = "TimeScaledTaskController"
+        check_output_task(name, self.model, task, self.movement_time, hint)
+        check_shape("x0", x0, (self.model.nx,))
+
+    def plan(self, task: Task, segment: Array, t0: Array, x: Array) -> TaskPrimitiveState:
+        """The primitives started from the output state of x at t0 [s] toward the target
+        of `segment`, reached at t0 + T / alpha (`final_output_state`)."""
+        z_f = final_output_state(task, self.movement_time, segment, t0)
+        return TaskPrimitiveState(
+            task, segment, t0, self.linear_state(x), z_f, self.combinators(z_f)
+        )
 
 
 __all__ = [
+    "AbstractTimeScaledController",
     "TimeScaledController",
+    "TimeScaledTaskController",
+    "check_time_scale",
     "TimeScaledPrimitives",
     "check_time_scaled_choice",
     "time_scaled_combinator_matrix",

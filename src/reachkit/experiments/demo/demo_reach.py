@@ -19,7 +19,8 @@ from matplotlib.figure import Figure
 from ... import analysis, plants
 from ...control import ComputedTorque
 from ...plants import Chain
-from ...sim import Task, Trajectory, simulate_batch, stack_tasks
+from ...sim import Trajectory, simulate_batch
+from ...tasks import CentreOut
 from ..base import Check, Experiment, ExperimentConfig, Result, Table, invariant, register
 from ..reach_checks import (
     endpoint_check,
@@ -73,22 +74,18 @@ class DemoReach(Experiment):
         (the full run takes seconds, most of them compiling)."""
         arm = plants.get("nori_frezza_arm")
         model = arm if self.controller_model is None else self.controller_model
-        q0 = jnp.asarray(self.q0, jnp.float64)
-        start = arm.output(jnp.concatenate([q0, jnp.zeros(2)]))
-        angles = 2 * np.pi * np.arange(self.n_targets) / self.n_targets
-        targets = np.asarray(start) + self.radius * np.stack([np.cos(angles), np.sin(angles)], -1)
-        task = stack_tasks([Task.reach(t, self.movement_time) for t in targets])
-        x0 = jnp.tile(jnp.concatenate([q0, jnp.zeros(2)]), (self.n_targets, 1))
+        reaches = CentreOut.circle(arm, self.q0, self.n_targets, self.radius, self.movement_time)
         steps = round(self.movement_time / self.dt)
         controller = ComputedTorque(model, self.kp, self.kd)
+        x0, task = reaches.initial_states(), reaches.tasks()
         trajectory = simulate_batch(arm, controller, x0, task, self.dt, steps, integrator="rk4")
         return {
-            "angles": angles,
-            "start": np.asarray(start),
+            "angles": reaches.angles,
+            "start": reaches.start,
             "movement_time": np.asarray(self.movement_time),
             "dt": np.asarray(self.dt),
             **_trajectory_arrays(trajectory),
-            **_metrics(arm, trajectory, targets, self.dt),
+            **_metrics(arm, trajectory, reaches.targets, self.dt),
         }
 
     def checks(self, result: Result) -> list[Check]:
@@ -102,10 +99,10 @@ class DemoReach(Experiment):
             finite_check(finite),
             invariant(
                 "Jacobian condition",
-                f"hand Jacobian's condition number < {CONDITION_LIMIT:g} along the paths",
+                f"hand Jacobian's condition number <= {CONDITION_LIMIT:g} along the paths",
                 condition,
+                "<=",
                 CONDITION_LIMIT,
-                condition < CONDITION_LIMIT,
             ),
         ]
 

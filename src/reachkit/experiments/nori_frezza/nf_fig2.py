@@ -24,8 +24,19 @@ from ... import plants
 from ...control.primitives.primitive_set import table4_primitives
 from ...control.primitives.task_primitives import TaskPrimitiveController, minimum_energy_primitives
 from ...plants import Chain
-from ...sim import Task, simulate_batch, stack_tasks
-from ..base import Check, Experiment, ExperimentConfig, Result, Table, invariant, register, seed
+from ...sim import simulate_batch
+from ...tasks import CentreOut
+from ..base import (
+    Check,
+    Experiment,
+    ExperimentConfig,
+    Result,
+    Table,
+    count_check,
+    invariant,
+    register,
+    seed,
+)
 from ..demo.demo_reach import _trajectory_arrays, angle_deg
 from ..reach_checks import (
     STRAIGHTNESS_TOLERANCE,
@@ -67,9 +78,9 @@ class NFFig2(Experiment):
     plant itself (an exact model), so the checks on it are invariants. dt = 1 ms,
     RK4, all reaches of a family in one `simulate_batch` call. Joint accelerations
     are central differences of the simulated joint velocities. With the exact model
-    the endpoint error (0.1-0.5 mm at dt = 1 ms) is the zero-order hold of v over each
-    step, which Table 4's weak G does not correct: it halves with dt (0.24 / 0.09 mm
-    at dt = 0.5 ms for minimum energy / minimum jerk).
+    the endpoint error (the checks "endpoint error [mm]" measure it) is the zero-order
+    hold of v over each step, which Table 4's weak G does not correct: it is first
+    order in dt (it halves when dt halves).
     """
 
     id: ClassVar[str] = "nf-fig2"
@@ -89,21 +100,16 @@ class NFFig2(Experiment):
         """Simulate both families; `config.quick` changes nothing (seconds)."""
         arm = plants.get("nori_frezza_arm")
         model = arm if self.controller_model is None else self.controller_model
-        q0 = jnp.asarray(self.q0, jnp.float64)
-        x0 = jnp.concatenate([q0, jnp.zeros(2)])
-        start = np.asarray(arm.output(x0))
-        angles = 2 * np.pi * np.arange(self.n_targets) / self.n_targets
-        targets = start + self.radius * np.stack([np.cos(angles), np.sin(angles)], -1)
-        task = stack_tasks([Task.reach(t, self.movement_time) for t in targets])
-        x0s = jnp.tile(x0, (self.n_targets, 1))
+        reaches = CentreOut.circle(arm, self.q0, self.n_targets, self.radius, self.movement_time)
+        task, x0s = reaches.tasks(), reaches.initial_states()
         steps = round(self.movement_time / self.dt)
         sets = {
             "minimum_energy": minimum_energy_primitives(self.movement_time),
             "minimum_jerk": table4_primitives(self.movement_time),
         }
         result: Result = {
-            "angles": angles,
-            "start": start,
+            "angles": reaches.angles,
+            "start": reaches.start,
             "movement_time": np.asarray(self.movement_time),
             "dt": np.asarray(self.dt),
         }
@@ -113,7 +119,7 @@ class NFFig2(Experiment):
             arrays = _trajectory_arrays(trajectory)
             qd = arrays["states"][..., arm.nq :]
             arrays["joint_accelerations"] = np.gradient(qd, self.dt, axis=1)
-            arrays.update(_metrics(trajectory.outputs, jnp.asarray(targets), self.dt))
+            arrays.update(_metrics(trajectory.outputs, jnp.asarray(reaches.targets), self.dt))
             for key in ("times", "targets"):
                 result[key] = arrays.pop(key)
             result.update({f"{family}/{k}": v for k, v in arrays.items()})
@@ -141,10 +147,11 @@ class NFFig2(Experiment):
             ),
             invariant(
                 "minimum jerk: speed symmetry",
-                "peak time / T within 0.5 +- 0.05 for every reach",
+                "peak time / T within 0.5 +- 0.05 for every reach (the farthest from 0.5)",
                 worst,
-                f"0.5 +- {SYMMETRY_TOLERANCE:g}",
-                abs(worst - 0.5) <= SYMMETRY_TOLERANCE,
+                "==",
+                SYMMETRY_TOLERANCE,
+                expected=0.5,
             ),
             finite_check(finite, "every state of every rollout of both families is finite"),
         ]
@@ -153,26 +160,29 @@ class NFFig2(Experiment):
         energy_symmetry = result["minimum_energy/symmetry"]
         energy_worst = float(energy_symmetry[np.argmax(np.abs(energy_symmetry - 0.5))])
         energy_asym = result["minimum_energy/asymmetry"].max()
+        energy_shaped = (energy_peaks == 1) & (np.abs(energy_symmetry - 0.5) <= SYMMETRY_TOLERANCE)
         ratio = {f: result[f"{f}/peak_to_mean"].mean() for f in FAMILIES}
         checks += [
             seed(
                 "minimum energy: straight paths (a)",
                 SEED_CLAIM + " [(a): linear trajectory]",
                 energy_straight,
-                f"< {100 * STRAIGHTNESS_TOLERANCE:g} % deviation",
-                energy_straight < 100 * STRAIGHTNESS_TOLERANCE,
-                "minimum energy on the linearized hand system y'' = v is a cubic along the "
-                "straight segment; with the exact model the hand follows it (largest "
-                f"deviation {energy_straight:.2g} % of the path length).",
+                "<=",
+                100 * STRAIGHTNESS_TOLERANCE,
+                note="largest deviation from the straight segment [% of its length]. Minimum "
+                "energy on the linearized hand system y'' = v is a cubic along the straight "
+                "segment; with the exact model the hand follows it.",
             ),
-            seed(
+            count_check(
+                "seed",
                 "minimum energy: single-peaked symmetric speed (b)",
                 SEED_CLAIM + " [(b): single peaked, strong symmetry]",
-                f"peak counts {sorted({int(p) for p in energy_peaks})}, worst peak time / T "
-                f"{energy_worst:.3f}, largest asymmetry |s(t) - s(T-t)|/|s| {energy_asym:.2g}",
-                f"one peak, peak time / T 0.5 +- {SYMMETRY_TOLERANCE:g}",
-                bool(np.all(energy_peaks == 1)) and abs(energy_worst - 0.5) <= SYMMETRY_TOLERANCE,
-                "minimum energy gives a parabolic speed profile (peak / mean speed "
+                energy_shaped,
+                note=f"reaches out of {energy_shaped.size} whose speed has one peak at peak "
+                f"time / T 0.5 +- {SYMMETRY_TOLERANCE:g}: peak counts "
+                f"{sorted({int(p) for p in energy_peaks})}, worst peak time / T "
+                f"{energy_worst:.3f}, largest asymmetry |s(t) - s(T-t)|/|s| {energy_asym:.2g}. "
+                "Minimum energy gives a parabolic speed profile (peak / mean speed "
                 f"{ratio['minimum_energy']:.3f}; 1.5 in theory) against minimum jerk's bell "
                 f"({ratio['minimum_jerk']:.3f}; 1.875 in theory): both single peaked and "
                 "symmetric, but the minimum-energy profile starts and ends with a nonzero "

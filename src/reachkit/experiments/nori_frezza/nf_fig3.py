@@ -28,17 +28,27 @@ from jax import Array
 from matplotlib.figure import Figure
 
 from ... import plants
-from ..._validate import check_finite, check_shape
-from ...control.baselines.feedback_linearization import io_linearization, output_state
-from ...control.optimal.lq import MinimumJerk, integrator_chain, minimum_energy
-from ...control.primitives.primitive_set import (
-    TABLE4_GAIN,
-    ConstantGain,
-    PrimitiveSet,
-    TerminalGain,
+from ...analysis.fields import (
+    angle_to_convergence_point,
+    centre_jacobian,
+    field_over_grid,
+    pairwise_direction_change,
 )
+from ...control.primitives.primitive_set import spinal_primitive_sets
 from ...plants import Chain
-from ..base import Check, Experiment, ExperimentConfig, Result, Table, invariant, register, seed
+from ...plants.inverse_kinematics import elbow_inverse_kinematics
+from ..base import (
+    Check,
+    Experiment,
+    ExperimentConfig,
+    Result,
+    Table,
+    count_check,
+    invariant,
+    register,
+    seed,
+)
+from ..reach_checks import finite_check
 
 GAINS = ("constant", "terminal")
 GAIN_LABELS = {"constant": "constant G (Table 4)", "terminal": "time-varying G(t) (Note 7)"}
@@ -49,6 +59,7 @@ CONDITION_LIMIT = 10.0  # largest cond J(q0) over the grid: away from singularit
 ALMOST_CONSTANT_DEG = 15.0  # our reading of "almost constant" orientation
 WINDOWS = {"whole": "(0, T]", "first_half": "(0, T/2]", "second_half": "[T/2, T]"}
 MAGNITUDE_FLOOR = 1e-9  # relative: |F| below this fraction of the largest |F| has no direction
+PEAK_FALL = 0.05  # our reading of "reaches a peak and then smoothly decreases": 5 % of the peak
 CLAIM = (
     "Simulated and measured fields share many features: (a) they present a single "
     "convergence point (black dot in the picture); (b) the orientation of the field is "
@@ -59,146 +70,9 @@ CLAIM = (
 )
 
 
-# ----------------------------------------------------------------- the field
-
-
-def link_lengths(chain: Chain) -> tuple[float, float]:
-    """(l1, l2) [m] of a planar two-link chain, from its forward kinematics at q = 0."""
-    _check_two_link(chain)
-    zero = jnp.zeros(2)
-    elbow = np.asarray(chain.frame_pose(zero, 1)[1])
-    hand = np.asarray(chain.fk(zero))
-    return float(np.linalg.norm(elbow)), float(np.linalg.norm(hand - elbow))
-
-
-def _check_two_link(chain: Chain) -> None:
-    if not isinstance(chain, Chain):
-        raise TypeError(f"chain must be a reachkit Chain, got {type(chain).__name__}")
-    if chain.nq != 2 or chain.ny != 2:
-        raise ValueError(
-            f"a planar two-link arm is expected (nq = ny = 2), got {chain.name} with "
-            f"nq = {chain.nq}, ny = {chain.ny}"
-        )
-
-
-def elbow_inverse_kinematics(chain: Chain, positions) -> np.ndarray:
-    """Joint angles q0 (N, 2) [rad] with h(q0) = positions (N, 2) [m], elbow branch q2 > 0.
-
-    Closed form for the planar two-link arm: cos q2 = (r^2 - l1^2 - l2^2) / (2 l1 l2),
-    q1 = atan2(y, x) - atan2(l2 sin q2, l1 + l2 cos q2), with q2 in (0, pi) (the
-    branch of nf-fig2's q0 = (pi/4, pi/2)).
-
-    Raises ValueError for a wrong shape, non-finite positions, or a position outside
-    the open annulus |l1 - l2| < r < l1 + l2 (outside the workspace or at its
-    singular boundary).
-    """
-    l1, l2 = link_lengths(chain)
-    positions = np.asarray(positions, dtype=float)
-    check_shape("positions", positions, (None, 2))
-    check_finite("positions", positions)
-    r = np.linalg.norm(positions, axis=-1)
-    outside = (r <= abs(l1 - l2)) | (r >= l1 + l2)
-    if outside.any():
-        raise ValueError(
-            f"{int(outside.sum())} hand positions lie outside the open workspace annulus "
-            f"{abs(l1 - l2):.3f} m < r < {l1 + l2:.3f} m of {chain.name}, e.g. "
-            f"{positions[outside][0].tolist()} at r = {r[outside][0]:.3f} m"
-        )
-    q2 = np.arccos((r**2 - l1**2 - l2**2) / (2 * l1 * l2))
-    q1 = np.arctan2(positions[:, 1], positions[:, 0]) - np.arctan2(
-        l2 * np.sin(q2), l1 + l2 * np.cos(q2)
-    )
-    return np.stack([q1, q2], -1)
-
-
-def primitive_field(chain: Chain, primitive_set: PrimitiveSet, k: int, q0: Array, t: Array):
-    """The force field of the k-th task primitive at the clamped limb, eq. (43).
-
-    F = J(q0)^-T Phi^k(x0, x0, t), x0 = [q0, 0], Phi^k = alpha(x0) phi^k(z0, z0, t)
-    + beta(x0) (eq. (36), Table 3), z0 = [h(q0), 0] (`output_state`): the limb
-    held at its initial state, so z = z0. Returns (F (2,) [N], phi^k (2,) [m/s^2]).
-    """
-    x0 = jnp.concatenate([q0, jnp.zeros_like(q0)])
-    z0 = output_state(chain, x0)
-    phi = primitive_set.primitives(z0, z0, t)[k]
-    alpha, beta = io_linearization(chain, x0)
-    torque = alpha @ phi + beta
-    return jnp.linalg.solve(chain.output_jacobian(q0).T, torque), phi
-
-
-def operational_space_field(chain: Chain, q0: Array, phi: Array) -> Array:
-    """F = Lambda(q0) phi, Lambda = (J M^-1 J^T)^-1 (Khatib 1987): the hand force that
-    gives the hand acceleration phi (2,) [m/s^2] from rest, without gravity (beta = 0).
-    An independent form of eq. (43)."""
-    jac = chain.output_jacobian(q0)
-    mobility = jac @ jnp.linalg.solve(chain.mass_matrix(q0), jac.T)
-    return jnp.linalg.solve(mobility, phi)
-
-
-@eqx.filter_jit
-def field_over_grid(chain: Chain, primitive_set: PrimitiveSet, k: int, q0s: Array, times: Array):
-    """Eq. (43) at every grid configuration q0s (P, 2) and time times (N,): F and its
-    operational-space form, (N, P, 2) [N] each, and phi^k (N, P, 2) [m/s^2]."""
-
-    def one(q0, t):
-        force, phi = primitive_field(chain, primitive_set, k, q0, t)
-        return force, operational_space_field(chain, q0, phi), phi
-
-    over_points = jax.vmap(one, in_axes=(0, None))
-    return jax.vmap(over_points, in_axes=(None, 0))(q0s, times)
-
-
-def spinal_primitive_sets(convergence_point, T: float, spacing: float = 0.1):
-    """Two `PrimitiveSet`s (constant G and Note 7's G(t)) whose primitive k = 0 is the
-    minimum-jerk primitive of Table 4's construction (`MinimumJerk(2, T)`, output
-    matrix eye(2, 4)) converging to z_f = [convergence_point, 0].
-
-    The set's two other points (convergence_point + spacing e_x, + spacing e_y) only
-    make its combinators well posed (K = 3 affinely independent points); row 0 of
-    `primitives` does not depend on them. G(t) is `TerminalGain` of the minimum-energy
-    double integrator (Q = 0, R = I): `MinimumJerk` has no closed-loop gain of the
-    double integrator's state, and the seed names no Q, R for Note 7.
-    """
-    y_c = np.asarray(convergence_point, dtype=float)
-    check_shape("convergence_point", y_c, (2,))
-    check_finite("convergence_point", y_c)
-    points = np.stack([y_c, y_c + [spacing, 0.0], y_c + [0.0, spacing]])
-    z_f = np.concatenate([points, np.zeros_like(points)], -1)
-    problem = MinimumJerk(2, T)
-    terminal = TerminalGain(minimum_energy(*integrator_chain(2, 2), T))
-    feedbacks = {"constant": ConstantGain(jnp.asarray(TABLE4_GAIN)), "terminal": terminal}
-    return {
-        gain: PrimitiveSet(problem, z_f, output_matrix=jnp.eye(2, 4), feedback=feedback)
-        for gain, feedback in feedbacks.items()
-    }
-
-
 @eqx.filter_jit
 def _output_jacobians(chain: Chain, q0s: Array) -> Array:
     return jax.vmap(chain.output_jacobian)(q0s)
-
-
-# ----------------------------------------------------------------- measures
-
-
-def pairwise_direction_change(forces: np.ndarray, valid: np.ndarray) -> np.ndarray:
-    """Largest angle [deg] between the field's directions at any two valid times, per
-    grid point: forces (N, P, 2), valid (N, P) -> (P,) (nan where < 2 valid times)."""
-    units = forces / np.where(valid[..., None], np.linalg.norm(forces, axis=-1)[..., None], 1.0)
-    cosines = np.einsum("ipc,jpc->pij", units, units)
-    both = valid.T[:, :, None] & valid.T[:, None, :]
-    angles = np.degrees(np.arccos(np.clip(cosines, -1.0, 1.0)))
-    largest = np.where(both, angles, -np.inf).max(axis=(1, 2))
-    return np.where(np.isfinite(largest), largest, np.nan)
-
-
-def angle_to_convergence_point(forces: np.ndarray, positions: np.ndarray, y_c) -> np.ndarray:
-    """Angle [deg] between F (N, P, 2) and the direction y_c - y of each grid point
-    (P, 2): 0 points at the convergence point, 180 away from it; (N, P)."""
-    towards = np.asarray(y_c) - positions
-    dot = np.einsum("npc,pc->np", forces, towards)
-    norms = np.linalg.norm(forces, axis=-1) * np.linalg.norm(towards, axis=-1)
-    return np.degrees(np.arccos(np.clip(dot / np.where(norms > 0, norms, 1.0), -1.0, 1.0)))
 
 
 # ----------------------------------------------------------------- experiment
@@ -364,22 +238,6 @@ def _field_measures(forces: np.ndarray, positions: np.ndarray, y_c: np.ndarray, 
     return measures
 
 
-def centre_jacobian(forces: np.ndarray, positions: np.ndarray, centre: int) -> np.ndarray:
-    """dF/dy at the convergence point (N, 2, 2) [N/m], central differences over the
-    grid neighbours of `centre` (a regular grid, rows along x). y_c attracts the hand
-    at time t when every eigenvalue has a negative real part."""
-    deltas = positions - positions[centre]
-    columns = []
-    for axis in (0, 1):
-        other = 1 - axis
-        same = np.isclose(deltas[:, other], 0.0)
-        step = np.min(np.abs(deltas[same & (np.abs(deltas[:, axis]) > 0), axis]))
-        plus = np.flatnonzero(same & np.isclose(deltas[:, axis], step))[0]
-        minus = np.flatnonzero(same & np.isclose(deltas[:, axis], -step))[0]
-        columns.append((forces[:, plus] - forces[:, minus]) / (2 * step))
-    return np.stack(columns, -1)
-
-
 def intervals(mask: np.ndarray, fractions: np.ndarray) -> str:
     """The runs of True in `mask` (N,) as "[a, b] ..." in units of T (`fractions` (N,))."""
     runs, start = [], None
@@ -415,52 +273,48 @@ def _invariants(result: Result) -> list[Check]:
             "field vanishes at the convergence point [N]",
             "|F(y_c, t)| for every t in [0, T], both gains (y_c is a zero of eq. (43))",
             at_centre,
+            "<=",
             ZERO_TOLERANCE,
-            at_centre <= ZERO_TOLERANCE,
         ),
         invariant(
             "eq. (43) equals the operational-space force",
             "J^-T (alpha phi + beta) = Lambda phi, Lambda = (J M^-1 J^T)^-1 (beta = 0 at rest "
             "without gravity): largest difference / largest |F| at that time",
             agreement,
+            "<=",
             AGREEMENT_TOLERANCE,
-            agreement <= AGREEMENT_TOLERANCE,
         ),
         invariant(
             "no force at t = 0 [N]",
             "|F(y, 0)| on the grid, both gains: zeta^k(z0, 0) = 0 (the quintic's acceleration "
             "starts at 0) and z0 = z_d^k(z0, 0)",
             at_start,
+            "<=",
             ZERO_TOLERANCE,
-            at_start <= ZERO_TOLERANCE,
         ),
         invariant(
             "the gains agree at t = 0 [N]",
             "|F_G(y, 0) - F_G(t)(y, 0)| on the grid (the feedback acts on z0 - z_d^k(z0, 0) = 0)",
             gains_at_start,
+            "<=",
             ZERO_TOLERANCE,
-            gains_at_start <= ZERO_TOLERANCE,
         ),
         invariant(
             "grid inverse kinematics [m]",
             "|h(q0) - y| at every grid point (elbow branch q2 > 0)",
             result["ik_residual"].max(),
+            "<=",
             IK_TOLERANCE,
-            result["ik_residual"].max() <= IK_TOLERANCE,
         ),
         invariant(
             "grid away from singularities",
-            f"cond J(q0) < {CONDITION_LIMIT:g} at every grid point",
+            f"cond J(q0) <= {CONDITION_LIMIT:g} at every grid point",
             result["jacobian_condition"].max(),
+            "<=",
             CONDITION_LIMIT,
-            result["jacobian_condition"].max() < CONDITION_LIMIT,
         ),
-        invariant(
-            "finite fields",
-            "F and phi^k finite at every grid point and time, both gains",
-            f"{sum(map(bool, finite))}/{len(finite)} arrays finite",
-            None,
-            all(finite),
+        finite_check(
+            finite, "F and phi^k finite at every grid point and time, both gains", "finite fields"
         ),
     ]
 
@@ -470,12 +324,11 @@ def _seed_checks(result: Result) -> list[Check]:
     later = fractions > 0
     checks = []
     # (a) a single convergence point
-    parts, holds = [], True
+    parts, converging = [], []
     for gain in GAINS:
         towards = result[f"{gain}/towards_fraction"]
         attracting = result[f"{gain}/attracting"]
-        ok = bool(np.all(towards[later] == 1.0) and np.all(attracting[later]))
-        holds &= ok
+        converging.append((towards[later] == 1.0) & attracting[later])
         least = fractions[later][towards[later].argmin()]
         parts.append(
             f"{_label(gain)}: all grid vectors point towards y_c for t in "
@@ -483,14 +336,17 @@ def _seed_checks(result: Result) -> list[Check]:
             f"{towards[later].min():.2f} at t = {least:.2f} T); "
             f"y_c attracts (dF/dy stable) for t in {intervals(attracting & later, fractions)}"
         )
+    converging = np.concatenate(converging)
     checks.append(
-        seed(
+        count_check(
+            "seed",
             "single convergence point (a)",
             CLAIM + " [(a)]",
-            "; ".join(parts),
-            "every t in (0, T], both gains",
-            holds,
-            "y_c is a zero at every t for both gains (invariant above). With the limb "
+            converging,
+            note="sample times t in (0, T] of both gains at which every grid vector points "
+            f"towards y_c and y_c attracts, out of {converging.size}: "
+            + "; ".join(parts)
+            + ". y_c is a zero at every t for both gains (invariant above). With the limb "
             "clamped, phi^k = [a(t) I - G_p s(t) - G_v s'(t)] (y_c - y0), a the quintic's "
             "acceleration (negative after T/2), s its position profile: with Table 4's G "
             "that matrix turns indefinite late in the movement, so y_c becomes a saddle and "
@@ -498,7 +354,7 @@ def _seed_checks(result: Result) -> list[Check]:
         )
     )
     # (b) orientation almost constant
-    parts, holds = [], True
+    parts = []
     for gain in GAINS:
         text = []
         for window, label in WINDOWS.items():
@@ -509,41 +365,41 @@ def _seed_checks(result: Result) -> list[Check]:
                 f"over {label} {change.max():.3g} deg (median {np.median(change):.3g}; "
                 f"{100 * share:.0f} % of points <= {ALMOST_CONSTANT_DEG:g})"
             )
-            if window == "whole":
-                holds &= change.max() <= ALMOST_CONSTANT_DEG
         parts.append(f"{_label(gain)}: largest direction change per grid point " + ", ".join(text))
     checks.append(
         seed(
             "orientation almost constant (b)",
             CLAIM + " [(b): orientation]",
-            "; ".join(parts),
-            f"<= {ALMOST_CONSTANT_DEG:g} deg at every grid point, both gains (our reading of "
-            "'almost constant')",
-            holds,
-            "Note 7's G(t) (Q = 0, R = I) is -[6/(T-t)^2 I, 4/(T-t) I]: the clamped field is a "
-            "positive scalar times Lambda(q0)(y_c - y0), its direction exactly constant. "
+            max(float(np.nanmax(result[f"{g}/direction_change/whole"])) for g in GAINS),
+            "<=",
+            ALMOST_CONSTANT_DEG,
+            note="largest direction change [deg] over (0, T] at any grid point, both gains "
+            f"(<= {ALMOST_CONSTANT_DEG:g} deg is our reading of 'almost constant'): "
+            + "; ".join(parts)
+            + ". Note 7's G(t) (Q = 0, R = I) is -[6/(T-t)^2 I, 4/(T-t) I]: the clamped field "
+            "is a positive scalar times Lambda(q0)(y_c - y0), its direction exactly constant. "
             "Table 4's G is anisotropic and the feedforward acceleration changes sign at "
-            "T/2, so the direction turns by up to 180 deg in the second half.",
+            "T/2, so the direction reverses in the second half.",
         )
     )
     # (c) constant G: magnitude increases monotonically
     T_frac = fractions
     off = np.arange(result["positions"].shape[0]) != int(result["centre_index"])
     until = result["constant/nondecreasing_until"][off]
-    mono = np.mean(until == len(fractions) - 1)
+    monotonic = until == len(fractions) - 1
     peak = T_frac[result["constant/peak_index"][off]]
     checks.append(
-        seed(
+        count_check(
+            "seed",
             "constant G: magnitude increases monotonically (c)",
             CLAIM + " [(b): time-invariant G]",
-            f"|F| nondecreasing over [0, T] at {100 * mono:.0f} % of the grid points; it "
-            f"increases up to t = {T_frac[until].min():.2f}-{T_frac[until].max():.2f} T, "
-            f"peaks at t = {np.median(peak):.2f} T (median; {peak.min():.2f}-{peak.max():.2f}), "
-            f"and ends at |F(T)| / peak = {np.median(result['constant/final_to_peak'][off]):.2f} "
-            "(median)",
-            "nondecreasing at every grid point",
-            mono == 1.0,
-            "the feedforward acceleration a(t) rises to its peak at 0.21 T and falls, "
+            monotonic,
+            note=f"grid points (y_c excluded) out of {monotonic.size} where |F| is "
+            f"nondecreasing over [0, T]: it increases up to t = {T_frac[until].min():.2f}-"
+            f"{T_frac[until].max():.2f} T, peaks at t = {np.median(peak):.2f} T (median; "
+            f"{peak.min():.2f}-{peak.max():.2f}), and ends at |F(T)| / peak = "
+            f"{np.median(result['constant/final_to_peak'][off]):.2f} (median). The "
+            "feedforward acceleration a(t) rises to its peak at (3 - sqrt(3)) / 6 T and falls, "
             "negative after T/2, while the stiffness term -G_p s(t) (y_c - y0) builds up "
             "only to Table 4's G_p (15-16 1/s^2 on its diagonal): the early field is the "
             "feedforward's, so |F| follows a(t) first, dips where the two cancel, and rises "
@@ -554,21 +410,23 @@ def _seed_checks(result: Result) -> list[Check]:
     peak = T_frac[result["terminal/peak_index"]]
     magnitude = result["terminal/magnitude"]
     off = np.arange(magnitude.shape[1]) != int(result["centre_index"])
-    drop = 1 - np.median(result["terminal/final_to_peak"][off])
+    falls = 1 - result["terminal/final_to_peak"][off]
     half = (len(T_frac) - 1) // 2
     growth = np.median(magnitude[result["terminal/peak_index"][off], off] / magnitude[half, off])
     until = T_frac[result["terminal/nondecreasing_until"][off]]
-    interior = bool(np.all(peak[off] < 1.0) and drop > 0.05)
     checks.append(
         seed(
             "time-varying G: magnitude peaks then decreases (d)",
             CLAIM + " [(b): time-variant gain]",
-            f"|F| nondecreasing up to t = {until.min():.2f} T at every grid point; peak at "
-            f"t = {np.median(peak[off]):.2f} T (median; {peak[off].min():.2f}-"
-            f"{peak[off].max():.2f}), {growth:.3g} times |F(T/2)|; from the peak to T it "
-            f"falls by {drop:.2g} of the peak (median)",
-            "an interior peak and a decrease of more than 5 % of it before T",
-            interior,
+            float(falls.min()),
+            ">=",
+            PEAK_FALL,
+            note="least fall of |F| from its peak to T, as a fraction of the peak, over the "
+            "grid points (y_c excluded): a fall of at least 5 % at every point means an "
+            f"interior peak and a decrease. |F| is nondecreasing up to t = {until.min():.2f} T "
+            f"at every grid point; peak at t = {np.median(peak[off]):.2f} T (median; "
+            f"{peak[off].min():.2f}-{peak[off].max():.2f}), {growth:.3g} times |F(T/2)|; from "
+            f"the peak to T it falls by {np.median(falls):.2g} of the peak (median). "
             "TerminalGain holds the exact gain at its value at T - 0.01 T over the last 1 % "
             "(its docstring): the field is flat over that hold (a peak at 0.99 T when it is "
             "a sample time), not a smooth decrease. With the limb clamped the error "

@@ -36,6 +36,7 @@ N = 2  # dimension of y_f (the planar hand position)
 MC_SIGMAS = 5.0  # MC tolerance: standard errors of the sample covariance
 DET_TOLERANCE = 1e-9
 INVARIANT_TOLERANCE = 1e-9
+ENERGY_ROUND_OFF = 1e-12  # E[lambda^T lambda] of the optimum vs its closed form
 TABLE5_CLAIM = (
     "Table 5: z_f^1 = 3^(-1/4) [0, -sqrt(2/3), 0, 0], z_f^2 = 3^(-1/4) [-1/sqrt(2), "
     "1/sqrt(6), 0, 0], z_f^3 = 3^(-1/4) [1/sqrt(2), 1/sqrt(6), 0, 0]; any other geometry "
@@ -120,7 +121,9 @@ class NFFig4Table5(Experiment):
 
     def checks(self, result: Result) -> list[Check]:
         """Invariants: eq. (38) by Monte Carlo, no random placement beats the optimum,
-        |det Lambda| = 1. Seed: Table 5 up to an orthogonal map; equal spacing."""
+        the random placements satisfy |det Lambda^-1| = 1, the optimum attains Appendix
+        F's minimum, |det Lambda| = 1. Seed: Table 5 up to an orthogonal map; equal
+        spacing."""
         z = np.abs(result["mc_error_covariance"] - result["predicted_error_covariance"])
         sigmas = float(np.max(z / result["mc_standard_error"]))
         margin = float(np.min(result["random_energy"]) - result["optimal_energy"])
@@ -138,52 +141,68 @@ class NFFig4Table5(Experiment):
         return [
             invariant(
                 "eq. 38 by Monte Carlo [standard errors]",
-                f"largest |MC E[e e^T] - Sigma_Delta E[lambda^T lambda]| < {MC_SIGMAS:g} "
+                f"largest |MC E[e e^T] - Sigma_Delta E[lambda^T lambda]| <= {MC_SIGMAS:g} "
                 f"standard errors per entry ({int(result['n_targets'])} targets)",
                 sigmas,
+                "<=",
                 MC_SIGMAS,
-                sigmas < MC_SIGMAS,
             ),
             invariant(
                 "optimum beats random placements",
                 f"min over {len(result['random_energy'])} random placements of "
-                "E[lambda^T lambda] - optimum's >= 0 (|det Lambda^-1| = 1 each)",
+                "E[lambda^T lambda] - optimum's >= 0 (up to round-off)",
                 margin,
-                0.0,
-                margin >= -1e-12
-                and bool(np.all(np.abs(result["random_det"] - 1.0) < 1e-9))
-                and abs(float(result["optimal_energy"]) - float(result["minimum_energy"])) < 1e-12,
-                f"optimum E[lambda^T lambda] = {float(result['optimal_energy']):.6f} "
-                f"(Appendix F: {float(result['minimum_energy']):.6f}); best random "
-                f"{float(np.min(result['random_energy'])):.6f}",
+                ">=",
+                -ENERGY_ROUND_OFF,
+                note=f"optimum E[lambda^T lambda] = {float(result['optimal_energy']):.6f}; "
+                f"best random {float(np.min(result['random_energy'])):.6f}",
+            ),
+            invariant(
+                "random placements |det Lambda^-1| = 1",
+                "largest | |det Lambda^-1| - 1 | of the random placements (the constraint "
+                "of Prop. 9 that the optimum is compared under)",
+                float(np.max(np.abs(result["random_det"] - 1.0))),
+                "<=",
+                DET_TOLERANCE,
+            ),
+            invariant(
+                "optimum attains Appendix F's minimum",
+                "E[lambda^T lambda] of eq. (39)'s points = the closed-form minimum of Appendix F",
+                float(result["optimal_energy"]),
+                "==",
+                ENERGY_ROUND_OFF,
+                expected=float(result["minimum_energy"]),
             ),
             invariant(
                 "optimum |det Lambda| = 1",
                 "| |det Lambda| - 1 | of eq. (39)'s points (Note 11)",
                 det_err,
+                "<=",
                 DET_TOLERANCE,
-                det_err < DET_TOLERANCE,
             ),
             seed(
                 "Table 5 up to an orthogonal map",
                 TABLE5_CLAIM,
-                f"largest invariant gap {gap:.2g}: edges {np.round(ours.distances, 6).tolist()} "
-                f"vs {np.round(printed.distances, 6).tolist()}, centroid "
-                f"{ours.centroid_norm:.2g} vs {printed.centroid_norm:.2g}, |det Lambda| "
-                f"{ours.volume:.6f} vs {printed.volume:.6f}",
+                gap,
+                "<=",
                 INVARIANT_TOLERANCE,
-                gap < INVARIANT_TOLERANCE,
-                "compared by orthogonal invariants (sorted pairwise distances, norms, "
-                "centroid, |det Lambda|); Table 5's z_f^k = [y_f^k, 0] in R^4 are compared "
-                "as embedded, velocity components zero.",
+                note="largest gap between the orthogonal invariants (sorted pairwise "
+                "distances, norms, centroid, |det Lambda|) of ours and Table 5's: edges "
+                f"{np.round(ours.distances, 6).tolist()} vs "
+                f"{np.round(printed.distances, 6).tolist()}, centroid "
+                f"{ours.centroid_norm:.2g} vs {printed.centroid_norm:.2g}, |det Lambda| "
+                f"{ours.volume:.6f} vs {printed.volume:.6f}. Table 5's z_f^k = [y_f^k, 0] "
+                "in R^4 are compared as embedded, velocity components zero.",
             ),
             seed(
                 "equally spaced convergence points",
                 SPACING_CLAIM,
-                f"edges {np.round(ours.distances, 9).tolist()} (spread {spread:.2g})",
+                spread,
+                "<=",
                 INVARIANT_TOLERANCE,
-                spread < INVARIANT_TOLERANCE,
-                "regular simplex: all edges sqrt(2) 3^(-1/4).",
+                note=f"spread (largest - smallest) of the edges "
+                f"{np.round(ours.distances, 9).tolist()}; regular simplex: all edges "
+                "sqrt(2) 3^(-1/4).",
             ),
         ]
 

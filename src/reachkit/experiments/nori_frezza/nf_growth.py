@@ -42,7 +42,8 @@ COUNT_CLAIM = (
     "O(n) to O(n^4)), ... many different kinematic structures can be controlled."
 )
 #: Largest joint-trajectory difference between two adapted arms [rad]: the error of
-#: holding each control over a 1 ms step, which differs between arms (measured 4e-4).
+#: holding each control over a 1 ms step, which differs between arms (the check "one
+#: joint trajectory for every member" measures it).
 TRAJECTORY_TOLERANCE = 2e-3
 #: Eq. (32) against the section 5.1 primitives synthesized for each arm [rad].
 EQUALITY_TOLERANCE = 1e-9
@@ -163,7 +164,8 @@ class NFGrowth(Experiment):
     def checks(self, result: Result) -> list[Check]:
         """Invariants: mu sums to one and reproduces each member's dynamics; eq. (32)
         equals each member's own primitives; adapted members share one joint
-        trajectory and reach; finite. Seed: Prop. 7 / Note 8, the primitive count."""
+        trajectory and reach; finite. Seed: Prop. 7 / Note 8 (the trajectories stay the
+        same with mu recomputed, and change without), the primitive count."""
         adapted, own = result["adapted/states"], result["own/states"]
         unadapted = result["unadapted/states"]
         spread = float(np.abs(adapted - adapted[:1]).max())
@@ -172,66 +174,80 @@ class NFGrowth(Experiment):
         reach = float(np.abs(adapted[:, :, -1] - targets).max())
         miss = float(np.abs(unadapted[:, :, -1, :2] - result["targets"]).max())
         finite = result["finite"]
+        n = 2 * result["targets"].shape[-1]  # the state dimension of the arm
         return [
             invariant(
                 "combinators mu sum to one",
                 "|sum_h mu_h - 1| for every member (eq. (32) needs it)",
                 float(np.abs(result["mu_sum"] - 1).max()),
+                "<=",
                 1e-12,
-                np.abs(result["mu_sum"] - 1).max() <= 1e-12,
             ),
             invariant(
                 "mu reproduces each member's dynamics",
                 "relative residual of sum_h mu_h theta^h = theta(p) (Appendix E)",
                 float(result["residual"].max()),
+                "<=",
                 1e-9,
-                result["residual"].max() <= 1e-9,
             ),
             invariant(
                 "eq. (32) = each arm's own primitives [rad]",
                 "largest state difference between sum lambda_k mu_h Phi^{k,h} and the "
                 "section 5.1 primitives synthesized for the member",
                 float(np.abs(adapted - own).max()),
+                "<=",
                 EQUALITY_TOLERANCE,
-                np.abs(adapted - own).max() <= EQUALITY_TOLERANCE,
             ),
             invariant(
                 "one joint trajectory for every member [rad]",
                 "largest joint-state difference between any adapted member and the first",
                 spread,
+                "<=",
                 TRAJECTORY_TOLERANCE,
-                spread <= TRAJECTORY_TOLERANCE,
-                "the continuous closed loops are identical; holding each control over a "
+                note="the continuous closed loops are identical; holding each control over a "
                 "1 ms step leaves differences that shrink with dt",
             ),
             invariant(
                 "adapted members reach [rad]",
                 "largest final joint-state error of the adapted members",
                 reach,
+                "<=",
                 TRAJECTORY_TOLERANCE,
-                reach <= TRAJECTORY_TOLERANCE,
             ),
             finite_check(finite, "every rollout of every member is finite"),
             seed(
                 "same trajectories, only mu recomputed",
                 PROP7_CLAIM,
-                f"adapted spread {spread:.2g} rad; reference mu on grown arms: spread "
-                f"{unadapted_spread:.2g} rad, final miss up to {miss:.2g} rad",
-                f"spread <= {TRAJECTORY_TOLERANCE:g} rad",
-                spread <= TRAJECTORY_TOLERANCE < unadapted_spread,
-                "with the fully grown arm's mu the same primitives mis-drive the smaller "
-                "arms (the feedback G pulls them back towards the nominal trajectory, "
-                "so the final miss is smaller than the spread)",
+                spread,
+                "<=",
+                TRAJECTORY_TOLERANCE,
+                note="largest joint-state difference [rad] between the adapted members (as "
+                "the invariant 'one joint trajectory for every member'); the check "
+                "'recomputing mu is needed' shows that without adaptation they differ",
+            ),
+            seed(
+                "recomputing mu is needed",
+                PROP7_CLAIM + " [without recomputing the combinators the trajectories change]",
+                unadapted_spread,
+                ">=",
+                TRAJECTORY_TOLERANCE,
+                note="largest joint-state difference [rad] between the members driven with the "
+                "fully grown arm's mu and the first adapted member; their final miss is up to "
+                f"{miss:.2g} rad. With the reference mu the same primitives mis-drive the "
+                "smaller arms (the feedback G pulls them back towards the nominal trajectory, "
+                "so the final miss is smaller than the spread).",
             ),
             seed(
                 "number of primitives",
                 COUNT_CLAIM,
-                f"K H = {int(result['n_primitives'])} (K = 5, H = {len(result['vertices'])})",
-                "O(n^4) at most",
-                True,
-                "the planar 2-link arm's dynamics have 3 base parameters (a1, a2, a3), so "
-                "H = 4 vertices suffice, far below the general bound of the seed's Psi, "
-                "psi products",
+                int(result["n_primitives"]),
+                "<=",
+                n**4,
+                note=f"K H = {int(result['n_primitives'])} (K = 2m + 1 = 5, H = "
+                f"{len(result['vertices'])}), against the seed's O(n^4) read as at most n^4 = "
+                f"{n**4} (n = {n}, the arm's state dimension). The planar 2-link arm's dynamics "
+                "have 3 base parameters (a1, a2, a3), so H = 4 vertices suffice, far below the "
+                "general bound of the seed's Psi, psi products.",
             ),
         ]
 

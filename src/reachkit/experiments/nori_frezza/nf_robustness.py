@@ -26,16 +26,18 @@ from jax import Array
 from matplotlib.figure import Figure
 
 from ... import plants
-from ...control.optimal.lq import MinimumJerk, integrator_chain, minimum_energy
+from ...control.primitives.error_dynamics import force_terminal_error, zoh_spectral_radius
 from ...control.primitives.primitive_set import (
-    TABLE4_CONVERGENCE_POINTS,
     PrimitiveSet,
-    TerminalGain,
+    feedforward_primitives,
     table4_primitives,
+    terminal_gain,
 )
 from ...control.primitives.task_primitives import TaskPrimitiveController
 from ...plants import Chain
-from ...sim import ForcePulse, Task, Trajectory, simulate_batch, stack_tasks
+from ...plants.mismatch import scaled_inertia
+from ...sim import ForcePulse, Trajectory, simulate_batch
+from ...tasks import CentreOut
 from ..base import Check, Experiment, ExperimentConfig, Result, Table, invariant, register, seed
 from ..reach_checks import ENDPOINT_TOLERANCE, finite_check
 
@@ -82,46 +84,6 @@ NOTE7_CLAIM = (
 )
 
 
-def scaled_inertia(chain: Chain, factor: float) -> Chain:
-    """The chain with every link's mass, first moment m c and inertia scaled by `factor`.
-
-    Built from the Chain's fields: masses and inertias about the centres of mass
-    times `factor`, centres of mass unchanged (so m c scales with m), which scales
-    each link's inertial parameters (`Chain.link_parameters`, Nori-Frezza eq. (64))
-    and hence M(q) and C(q, qd) by `factor`. Kinematics and friction are unchanged.
-
-    Raises ValueError unless `factor` is a positive finite number.
-    """
-    if not isinstance(chain, Chain):
-        raise TypeError(f"chain must be a reachkit Chain, got {type(chain).__name__}")
-    if not (isinstance(factor, float | int) and np.isfinite(factor) and factor > 0):
-        raise ValueError(f"the inertia scale factor must be a positive number, got {factor!r}")
-    return eqx.tree_at(
-        lambda c: (c.masses, c.inertias), chain, (factor * chain.masses, factor * chain.inertias)
-    )
-
-
-def feedforward_primitives(T) -> PrimitiveSet:
-    """Table 4's three minimum-jerk primitives zeta^k without feedback (section 4.1, eq. (23)):
-    v = sum_k lambda_k zeta^k(z0, t), the same convergence points and combinators (42)
-    as `table4_primitives`, G = 0."""
-    return PrimitiveSet(
-        MinimumJerk(2, T), TABLE4_CONVERGENCE_POINTS, output_matrix=jnp.eye(2, 4), feedback=None
-    )
-
-
-def terminal_gain(T) -> TerminalGain:
-    """Note 7's time-varying gain for the linearized hand y'' = v: the fixed-final-state
-    LQ feedback G(t) = R^-1 B^T F12(T - t)^-1 F11(T - t) with Q = 0, R = I, which drives
-    the error eta = z - z_d to 0 at T (per axis G = -[6 / tau^2, 4 / tau], tau = T - t).
-
-    The minimum-jerk problem (`MinimumJerk`) has no such gain: its state is the
-    triple integrator's [y, y', y''] and the primitives feed back z = [y, y'] only,
-    so the error is annihilated with the double integrator's minimum-energy gain.
-    """
-    return TerminalGain(minimum_energy(*integrator_chain(2, 2), T))
-
-
 def primitive_sets(T) -> dict[str, PrimitiveSet]:
     """The three variants of Table 4's primitives, keyed as `VARIANTS`."""
     return {
@@ -129,67 +91,6 @@ def primitive_sets(T) -> dict[str, PrimitiveSet]:
         "constant_gain": table4_primitives(T),
         "terminal_gain": table4_primitives(T, feedback=terminal_gain(T)),
     }
-
-
-def zoh_error_map(gain, dt: float) -> Array:
-    """Phi + Gamma G (n, n): one step of the error eta = z - z_d of the double integrator
-    y'' = v (eq. (35)) under v = G eta held over the step (zero-order hold), the
-    discrete form of Note 7's eq. (27), eta' = (A + B G) eta.
-
-    gain: G (p, 2 p) acting on [y, y']; dt: step [s], > 0.
-    Phi = [[I, dt I], [0, I]] and Gamma = [dt^2/2 I; dt I] are exact for the held input.
-    """
-    G = jnp.asarray(gain, jnp.float64)
-    if G.ndim != 2 or G.shape[1] != 2 * G.shape[0]:
-        raise ValueError(f"the gain must be (p, 2 p) on z = [y, y'], got shape {G.shape}")
-    if not dt > 0:
-        raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
-    p = G.shape[0]
-    eye = jnp.eye(p)
-    Phi = jnp.block([[eye, dt * eye], [jnp.zeros((p, p)), eye]])
-    Gamma = jnp.vstack([0.5 * dt**2 * eye, dt * eye])
-    return Phi + Gamma @ G
-
-
-def terminal_error(gains, disturbances, dt: float) -> Array:
-    """eta(T) (n,) from eta(0) = 0 under eta_{k+1} = (Phi + Gamma G_k) eta_k + Gamma d_k.
-
-    The error dynamics (27) of Note 7 driven by an unmodelled hand acceleration
-    d_k (p,) [m/s^2] held over step k (e.g. Lambda^-1 F of a force pulse F, with
-    Lambda^-1 = J M^-1 J^T): z'' = v + d with v = v_ff + G eta, so the deviation
-    from the undisturbed run obeys eta' = (A + B G) eta + B d.
-
-    gains: (steps, p, 2 p) G_k, or one (p, 2 p) gain for every step; disturbances:
-    (steps, p) d_k; dt: step [s].
-    """
-    d = jnp.asarray(disturbances, jnp.float64)
-    if d.ndim != 2:
-        raise ValueError(f"disturbances must be (steps, p), got shape {d.shape}")
-    G = jnp.asarray(gains, jnp.float64)
-    if G.ndim == 2:
-        G = jnp.broadcast_to(G, (d.shape[0], *G.shape))
-    if G.shape != (d.shape[0], d.shape[1], 2 * d.shape[1]):
-        raise ValueError(
-            f"gains must be (steps, p, 2 p) = {(d.shape[0], d.shape[1], 2 * d.shape[1])} "
-            f"or (p, 2 p), got shape {G.shape}"
-        )
-    p = d.shape[1]
-    Gamma = jnp.vstack([0.5 * dt**2 * jnp.eye(p), dt * jnp.eye(p)])
-    maps = jax.vmap(lambda g: zoh_error_map(g, dt))(G)
-
-    def step(eta, inputs):
-        step_map, dk = inputs
-        return step_map @ eta + Gamma @ dk, None
-
-    eta, _ = jax.lax.scan(step, jnp.zeros(2 * p), (maps, d))
-    return eta
-
-
-def hand_mobility(chain: Chain, q: Array) -> Array:
-    """Lambda^-1(q) = J M^-1 J^T (p, p) [1/kg]: the hand acceleration per unit force at
-    the hand (the inverse of the operational-space inertia)."""
-    J = chain.output_jacobian(q)
-    return J @ jnp.linalg.solve(chain.mass_matrix(q), J.T)
 
 
 @dataclass(frozen=True)
@@ -225,19 +126,19 @@ class NFRobustness(Experiment):
     rollout (the zero force adds exactly nothing). `config.quick` cuts the run to
     4 targets and 4 noise keys per target.
 
-    Measured (default run, mean endpoint error nominal / noise / pulse / mismatch):
-    feedforward 0.042 / 1.05 / 58 / 25 mm, Table 4's G 0.16 / 0.57 / 25 / 7.1 mm, Note
-    7's gain at most 0.0015 mm everywhere. Nominally the feedback variants do not
-    coincide with the feedforward one (eq. (27)'s eta = 0 is a continuous-time fact):
-    the zero-order hold of v leaves z - z_d of order dt, which G feeds back (the
-    constant-G and feedforward hand paths differ by up to 0.18 mm).
+    The endpoint errors of every variant and condition are in the table "endpoint
+    error at T" and the checks. Nominally the feedback variants do not coincide with
+    the feedforward one (eq. (27)'s eta = 0 is a continuous-time fact): the
+    zero-order hold of v leaves z - z_d of order dt, which G feeds back (the checks
+    "nominal: ... reaches [mm]" measure each variant's nominal error).
 
     dt = 1 ms suffices for the time-varying gain, so every variant runs at the same dt
     (the noise is white per step, so its effect depends on dt): `TerminalGain` holds its
     gain over the last 0.01 T = 5 ms, G = -[6 / tau^2, 4 / tau] = -[240000, 800] per axis,
     and asks for steps well below 2.5 ms. Under the zero-order hold the error map of
-    that gain (`zoh_error_map`) has spectral radius 0.57 at dt = 1 ms, exactly 1 at
-    2.5 ms and 1.7 at 3 ms; below 1 at every step of the reach (checked).
+    that gain (`zoh_error_map`) has spectral radius exactly 1 at dt = 2.5 ms and above
+    1 for longer steps; the check "time-varying gain stable at dt" measures it at every
+    step of the reach and at the held gain.
     """
 
     id: ClassVar[str] = "nf-robustness"
@@ -308,18 +209,15 @@ class NFRobustness(Experiment):
         arm = plants.get("nori_frezza_arm")
         heavy = scaled_inertia(arm, self.mass_scale)
         T = self.movement_time
-        x0 = jnp.concatenate([jnp.asarray(self.q0, jnp.float64), jnp.zeros(2)])
-        start = np.asarray(arm.output(x0))
-        angles = 2 * np.pi * np.arange(n_targets) / n_targets
-        targets = start + self.radius * np.stack([np.cos(angles), np.sin(angles)], -1)
-        noisy_targets = np.repeat(targets, keys, axis=0)
+        reaches = CentreOut.circle(arm, self.q0, n_targets, self.radius, T)
+        noisy = reaches.repeat(keys)  # each target once per noise sample
         steps = round(T / self.dt)
         pulse = self.pulse()
         result: Result = {
-            "angles": angles,
-            "start": start,
-            "targets": targets,
-            "noise_targets": noisy_targets,
+            "angles": reaches.angles,
+            "start": reaches.start,
+            "targets": reaches.targets,
+            "noise_targets": noisy.targets,
             "movement_time": np.asarray(T),
             "dt": np.asarray(self.dt),
             "noise_sigma": np.asarray(self.noise),
@@ -337,26 +235,25 @@ class NFRobustness(Experiment):
             # of a variant share one compiled rollout (compiling dominates the run time).
             no_pulse = {"force_pulse": eqx.tree_at(lambda p: p.force, pulse, 0 * pulse.force)}
             runs = {
-                "nominal": (exact, targets, no_pulse),
+                "nominal": (exact, reaches, no_pulse),
                 "noise": (
                     exact,
-                    noisy_targets,
+                    noisy,
                     {"noise": self.noise, "key": jax.random.key(self.key_seed)},
                 ),
-                "pulse": (exact, targets, {"force_pulse": pulse}),
-                "mismatch": (TaskPrimitiveController(heavy, primitives), targets, no_pulse),
+                "pulse": (exact, reaches, {"force_pulse": pulse}),
+                "mismatch": (TaskPrimitiveController(heavy, primitives), reaches, no_pulse),
             }
-            for condition, (controller, goal, options) in runs.items():
-                task = stack_tasks([Task.reach(t, T) for t in goal])
-                x0s = jnp.tile(x0, (len(goal), 1))
+            for condition, (controller, batch, options) in runs.items():
+                x0s, task, goal = batch.initial_states(), batch.tasks(), batch.targets
                 trajectory = simulate_batch(arm, controller, x0s, task, self.dt, steps, **options)
                 result.update(_arrays(f"{variant}/{condition}", trajectory, goal, condition))
         gain = terminal_gain(T)
         result["terminal_gain/spectral_radius"] = np.asarray(
-            _largest_spectral_radius(gain, self.dt, steps)
+            zoh_spectral_radius(gain, self.dt, steps)
         )
         result["terminal_gain/held_spectral_radius"] = np.asarray(
-            _largest_spectral_radius(gain, self.dt, 1, start=T)
+            zoh_spectral_radius(gain, self.dt, 1, start=T)
         )
         result.update(self._error_dynamics(arm, result))
         return result
@@ -401,10 +298,10 @@ class NFRobustness(Experiment):
         checks = [
             invariant(
                 f"nominal: {VARIANT_LABELS[v]} reaches [mm]",
-                "largest |y(T) - target| < 1 mm with the exact model",
+                "largest |y(T) - target| <= 1 mm with the exact model",
                 mm * worst[v, "nominal"],
+                "<=",
                 tol_mm,
-                mm * worst[v, "nominal"] < tol_mm,
             )
             for v in VARIANTS
         ]
@@ -415,10 +312,11 @@ class NFRobustness(Experiment):
                 checks.append(
                     invariant(
                         f"{CONDITION_LABELS[c]}: {VARIANT_LABELS[v]} beats feedforward",
-                        "mean endpoint error [mm] with feedback < without",
-                        f"{fb:.4g} mm < {ff:.4g} mm",
-                        None,
-                        fb < ff,
+                        "mean endpoint error with feedback / without < 1",
+                        fb / ff,
+                        "<=",
+                        1.0,
+                        note=f"mean endpoint error {fb:.4g} mm with feedback, {ff:.4g} mm without",
                     )
                 )
         ptol_mm = mm * PERTURBED_TOLERANCE
@@ -427,11 +325,11 @@ class NFRobustness(Experiment):
             checks.append(
                 invariant(
                     f"{CONDITION_LABELS[c]}: time-varying gain reaches [mm]",
-                    f"largest |y(T) - target| < {ptol_mm:g} mm under the perturbation "
+                    f"largest |y(T) - target| <= {ptol_mm:g} mm under the perturbation "
                     "(the nominal reach tolerance)",
                     value,
+                    "<=",
                     ptol_mm,
-                    value < ptol_mm,
                 )
             )
         for v in VARIANTS[:2]:
@@ -447,9 +345,9 @@ class NFRobustness(Experiment):
                     "eta(T) of eta' = (A + B G) eta + B Lambda^-1 F (Note 7, with the "
                     "pulse's hand acceleration) = y_pulse(T) - y_nominal(T)",
                     rel,
+                    "<=",
                     ERROR_DYNAMICS_RTOL,
-                    rel < ERROR_DYNAMICS_RTOL,
-                    "largest |measured - predicted| / largest |measured| over the reaches",
+                    note="largest |measured - predicted| / largest |measured| over the reaches",
                 )
             )
         radius = float(result["terminal_gain/spectral_radius"])
@@ -460,11 +358,12 @@ class NFRobustness(Experiment):
         checks += [
             invariant(
                 "time-varying gain stable at dt",
-                "spectral radius of the zero-order-hold error map Phi + Gamma G(t_k) < 1 "
-                "at every step and at the held (largest) gain",
-                f"largest {radius:.4g}, held gain {held:.3g}",
+                "largest spectral radius of the zero-order-hold error map Phi + Gamma G(t_k) "
+                "< 1 at every step and at the held (largest) gain",
+                max(radius, held),
+                "<=",
                 1.0,
-                radius < 1.0 and held < 1.0,
+                note=f"largest over the steps {radius:.4g}, at the held gain {held:.3g}; "
                 f"dt = {1e3 * float(result['dt']):g} ms; the largest radius is at t = 0, "
                 "where G(t) is weakest (the double integrator's poles at 1); TerminalGain "
                 "holds its largest G over the last 0.01 T, stable for dt < 0.005 T",
@@ -478,10 +377,10 @@ class NFRobustness(Experiment):
         mm = 1e3
         tol_mm = mm * ENDPOINT_TOLERANCE
         ff = {c: mm * mean["feedforward", c] for c in CONDITIONS}
-        ff_missed = [c for c in PERTURBATIONS if ff[c] > tol_mm]
+        ff_missed = [c for c in PERTURBATIONS if ff[c] >= tol_mm]
         g = {c: mm * mean["constant_gain", c] for c in CONDITIONS}
         g_worst = {c: mm * worst["constant_gain", c] for c in CONDITIONS}
-        g_reached = [c for c in PERTURBATIONS if g_worst[c] < tol_mm]
+        g_reached = [c for c in PERTURBATIONS if g_worst[c] <= tol_mm]
         tv = {c: mm * worst["terminal_gain", c] for c in CONDITIONS}
         ratio = {c: ff[c] / g[c] for c in PERTURBATIONS}
         describe = "; ".join
@@ -492,11 +391,13 @@ class NFRobustness(Experiment):
             seed(
                 "4.2: feedforward primitives are not robust",
                 SECTION42_CLAIM,
-                describe(f"{CONDITION_LABELS[c]} {ff[c]:.3g} mm" for c in CONDITIONS)
-                + " (mean endpoint error, feedforward only)",
-                f"> {tol_mm:g} mm under every perturbation",
-                len(ff_missed) == len(PERTURBATIONS),
-                f"the feedforward reach ends {ff['nominal']:.2g} mm off nominally (the "
+                min(ff[c] for c in PERTURBATIONS),
+                ">=",
+                tol_mm,
+                note="smallest mean endpoint error [mm] of the feedforward reaches over the "
+                "perturbations, which miss when it exceeds 1 mm: "
+                + describe(f"{CONDITION_LABELS[c]} {ff[c]:.3g} mm" for c in CONDITIONS)
+                + f". The feedforward reach ends {ff['nominal']:.2g} mm off nominally (the "
                 "zero-order hold) and misses under "
                 + (", ".join(CONDITION_LABELS[c] for c in ff_missed) or "no perturbation")
                 + f"; the mismatch makes it travel about {self.mass_scale - 1:.0%} too far "
@@ -506,14 +407,16 @@ class NFRobustness(Experiment):
             seed(
                 "section 8: Table 4's constant G makes the primitives robust",
                 SECTION8_CLAIM,
-                describe(
+                max(g_worst[c] for c in PERTURBATIONS),
+                "<=",
+                tol_mm,
+                note="largest endpoint error [mm] with Table 4's G over the perturbations: "
+                + describe(
                     f"{CONDITION_LABELS[c]} mean {g[c]:.3g} / max {g_worst[c]:.3g} mm "
                     f"({ratio[c]:.2g}x less than feedforward)"
                     for c in PERTURBATIONS
-                ),
-                f"largest endpoint error < {tol_mm:g} mm under every perturbation",
-                len(g_reached) == len(PERTURBATIONS),
-                "G reduces every perturbation's error but reaches under "
+                )
+                + ". G reduces every perturbation's error but reaches under "
                 + (", ".join(CONDITION_LABELS[c] for c in g_reached) or "none of them")
                 + ". It is weak: a stiffness of "
                 f"{stiffness[0]:.3g}-{stiffness[1]:.3g} N/m per kg of hand mass (Shadmehr & "
@@ -527,14 +430,29 @@ class NFRobustness(Experiment):
             seed(
                 "Note 7: a time-varying gain annihilates the error at T",
                 NOTE7_CLAIM,
-                describe(f"{CONDITION_LABELS[c]} max {tv[c]:.2g} mm" for c in CONDITIONS),
-                f"largest endpoint error < {tol_mm:g} mm under every condition, below "
-                "Table 4's constant G",
-                all(tv[c] < tol_mm and tv[c] < g_worst[c] for c in PERTURBATIONS),
-                "the fixed-final-state LQ feedback (Q = 0, R = I on y'' = v; the seed names "
+                max(tv[c] for c in PERTURBATIONS),
+                "<=",
+                tol_mm,
+                note="largest endpoint error [mm] with the time-varying gain over the "
+                "perturbations: "
+                + describe(f"{CONDITION_LABELS[c]} max {tv[c]:.2g} mm" for c in CONDITIONS)
+                + ". The fixed-final-state LQ feedback (Q = 0, R = I on y'' = v; the seed names "
                 "no weights) held over the last 0.01 T; it needs large hand accelerations "
                 "near T (6 / tau^2 per metre of error), which the unbounded torques of the "
                 "model supply.",
+            ),
+            seed(
+                "Note 7: a time-varying gain is preferable to Table 4's constant G",
+                NOTE7_CLAIM,
+                max(tv[c] / g_worst[c] for c in PERTURBATIONS),
+                "<=",
+                1.0,
+                note="largest ratio over the perturbations of the largest endpoint error with "
+                "the time-varying gain to that with Table 4's constant G: "
+                + describe(
+                    f"{CONDITION_LABELS[c]} {tv[c]:.2g} / {g_worst[c]:.3g} mm"
+                    for c in PERTURBATIONS
+                ),
             ),
         ]
 
@@ -625,24 +543,11 @@ def _arrays(prefix: str, trajectory: Trajectory, goals: np.ndarray, condition: s
     return {f"{prefix}/{k}": v for k, v in arrays.items()}
 
 
-def _largest_spectral_radius(
-    gain: TerminalGain, dt: float, steps: int, start: float = 0.0
-) -> Array:
-    """Largest spectral radius of `zoh_error_map(G(t_k), dt)` over t_k = start + k dt."""
-    maps = jax.vmap(lambda t: zoh_error_map(gain(t), dt))(start + dt * jnp.arange(steps))
-    return jnp.max(jnp.abs(jnp.linalg.eigvals(maps)))
-
-
 @eqx.filter_jit
 def _predict_pulse(arm: Chain, q: Array, force: Array, gains: Array, dt: float) -> Array:
-    """`terminal_error` per reach with d_k = Lambda^-1(q_k) F_k: q (batch, steps, nq),
-    force (steps, p), gains (steps, p, 2 p)."""
-
-    def one(q):
-        d = jax.vmap(lambda qk, fk: hand_mobility(arm, qk) @ fk)(q, force)
-        return terminal_error(gains, d, dt)
-
-    return jax.vmap(one)(q)
+    """`force_terminal_error` per reach: q (batch, steps, nq), force (steps, p), gains
+    (steps, p, 2 p), one compiled call."""
+    return jax.vmap(lambda qk: force_terminal_error(arm, qk, force, gains, dt))(q)
 
 
 register(NFRobustness())

@@ -31,7 +31,17 @@ from ...control.primitives.time_scaling import (
 )
 from ...plants import Chain
 from ...sim import Task, simulate_batch, stack_tasks
-from ..base import Check, Experiment, ExperimentConfig, Result, Table, invariant, register, seed
+from ..base import (
+    Check,
+    Experiment,
+    ExperimentConfig,
+    Result,
+    Table,
+    count_check,
+    invariant,
+    register,
+    seed,
+)
 from ..reach_checks import finite_check
 
 FAMILIES = ("minimum_energy", "minimum_jerk")
@@ -241,32 +251,32 @@ class NFTimescale(Experiment):
                     "max |q(T/alpha) - q_f| over targets and alpha below twice the "
                     "zero-order-hold estimate 3 |d| / steps",
                     joint,
+                    "<=",
                     q_bound,
-                    joint < q_bound,
                 ),
                 invariant(
                     f"{label}: velocity error at T/alpha / alpha [rad/s]",
                     "max |qd(T/alpha)| / alpha below twice the zero-order-hold estimate "
                     "6 |d| / (steps T)",
                     velocity,
+                    "<=",
                     v_bound,
-                    velocity < v_bound,
                 ),
                 invariant(
                     f"{label}: normalized-time trajectories coincide [rad]",
                     "max |q_alpha(tau T/alpha) - q_1(tau T)| and |qd_alpha / alpha - qd_1| "
                     "over tau, targets and alpha",
                     normalized,
+                    "<=",
                     ROUND_OFF,
-                    normalized < ROUND_OFF,
                 ),
                 invariant(
                     f"{label}: torque scales as alpha^2",
                     "max |u_alpha(tau) / alpha^2 - u_1(tau)| / max |u_1| (N = 0: C qd is "
                     "quadratic in qd = alpha qd_1)",
                     float(result[f"{family}/torque_scaling_deviation"].max()),
+                    "<=",
                     ROUND_OFF,
-                    result[f"{family}/torque_scaling_deviation"].max() < ROUND_OFF,
                 ),
             ]
         key = families[0]
@@ -282,7 +292,7 @@ class NFTimescale(Experiment):
         )
         sums = result[f"{key}/lambda_sum"][:, 0]
         difference = float(max(result[f"{f}/primitive_difference"].max() for f in families))
-        shared = all(bool(result[f"{f}/shared_primitives"].all()) for f in families)
+        shared = np.concatenate([result[f"{f}/shared_primitives"] for f in families])
         finite = np.stack([result[f"{f}/finite"] for f in families])
         sum_text = ", ".join(f"{s:.3f}" for s in sums)
         alpha_text = ", ".join(f"{a:g}" for a in alphas)
@@ -291,27 +301,34 @@ class NFTimescale(Experiment):
                 "combinators solve Appendix D's matrix equation",
                 "max |Lambda lambda - [alpha^2; alpha; alpha^2 q_f; alpha qd_f]|",
                 residual,
+                "<=",
                 ALGEBRA,
-                residual < ALGEBRA,
             ),
             invariant(
                 "sum_k lambda_k alpha_k^2 = alpha^2, sum_k lambda_k alpha_k = alpha",
                 "the first two rows of the matrix equation (not sum_k lambda_k = 1)",
                 rows,
+                "<=",
                 ALGEBRA,
-                rows < ALGEBRA,
-                f"sum_k lambda_k = {sum_text} for alpha = {alpha_text}: alpha (3 - alpha) / 2 "
-                "for the seed's scales (1, ..., 1, 2), one only at alpha = 1 and 2; the "
+                note=f"sum_k lambda_k = {sum_text} for alpha = {alpha_text}: alpha (3 - alpha) "
+                "/ 2 for the seed's scales (1, ..., 1, 2), one only at alpha = 1 and 2; the "
                 "torque is therefore formed as M v + C qd + N (eq. (28)), i.e. with "
                 "Appendix D's extra primitive C qd + N weighted 1 - sum_k lambda_k.",
             ),
+            count_check(
+                "invariant",
+                "one primitives object for every alpha",
+                "every alpha's controller holds the family's one primitives object (count of "
+                "those that do)",
+                shared,
+            ),
             invariant(
                 "the same primitives for every alpha",
-                "every alpha's controller holds the one primitives object, and its phi^k "
-                "on a normalized-time grid equal alpha = 1's (max difference)",
+                "phi^k of every alpha's controller on a normalized-time grid equal "
+                "alpha = 1's (max difference)",
                 difference,
+                "<=",
                 0.0,
-                shared and difference == 0.0,
             ),
             finite_check(finite),
         ]
@@ -321,12 +338,14 @@ class NFTimescale(Experiment):
             seed(
                 "primitives invariant except for the time scaling (after Prop. 6)",
                 SEED_CLAIM,
-                f"phi^k identical for every alpha (max difference {difference:.1g}); the "
-                f"lambda_k of one target vary by up to {spread:.3g} across alpha; "
-                f"normalized-time joint paths differ by {normalized:.1g} rad",
-                "phi^k unchanged, reaches coincide in normalized time",
-                difference == 0.0 and normalized < ROUND_OFF,
-                "Reproduced, and exactly rather than 'almost': the primitives are one "
+                difference,
+                "<=",
+                0.0,
+                note="largest difference between the phi^k of any alpha and alpha = 1's on a "
+                f"normalized-time grid; the lambda_k of one target vary by up to {spread:.3g} "
+                f"across alpha; normalized-time joint paths differ by {normalized:.1g} rad "
+                "(the invariants 'normalized-time trajectories coincide'). Reproduced, and "
+                "exactly rather than 'almost': the primitives are one "
                 "object and only their argument is scaled (phi^k(alpha t)); everything "
                 "that depends on the task and on alpha is in lambda(x_f, alpha).",
             )
@@ -338,13 +357,15 @@ class NFTimescale(Experiment):
             seed(
                 "torque grows as alpha^2",
                 SEED_SCALING,
-                f"peak-torque exponent (fit of log max |u| on log alpha): {text}",
-                f"2 +- {EXPONENT_TOLERANCE:g}",
-                abs(worst - 2) < EXPONENT_TOLERANCE,
-                "The seed states the alpha^2 scaling for v; for the torque u = M v + C qd "
-                "+ N it holds exactly here too: the Coriolis and centripetal torque "
-                "C(q, qd) qd is quadratic in qd = alpha qd_1, so it scales as alpha^2 "
-                "like M v, and this arm has N = 0 (Table 2). Gravity (alpha^0) or joint "
+                worst,
+                "==",
+                EXPONENT_TOLERANCE,
+                expected=2.0,
+                note="peak-torque exponent (fit of log max |u| on log alpha) of the family "
+                f"farthest from 2: {text}. The seed states the alpha^2 scaling for v; for the "
+                "torque u = M v + C qd + N it holds exactly here too: the Coriolis and "
+                "centripetal torque C(q, qd) qd is quadratic in qd = alpha qd_1, so it scales "
+                "as alpha^2 like M v, and this arm has N = 0 (Table 2). Gravity (alpha^0) or joint "
                 "friction (alpha^1) would make the exponent differ from 2.",
             )
         )
