@@ -79,6 +79,7 @@ def test_clamped_field_is_lambda_times_the_quintic_and_the_stiffness(arm, consta
         np.testing.assert_allclose(operational[n, 0], lam @ phi, rtol=1e-9, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_with_gravity_eq_43_adds_the_static_force_to_lambda_phi(constant_set):
     # The Table 1 arm in a vertical plane (gravity along -y). beta(x0) = g(q0) at rest,
     # so J^-T (alpha phi + beta) = Lambda phi + J^-T g: the operational-space form is the

@@ -88,6 +88,7 @@ def test_zoh_spectral_radius_is_the_largest_eigenvalue_over_the_time_grid():
         zoh_spectral_radius(gain, DT, 0)
 
 
+@pytest.mark.slow
 def test_a_hand_force_enters_eq_27_as_the_plant_applies_it():
     # d_k = J qdd of the force alone, from the plant's own external-force effect
     # [0; M^-1 J^T F]: the same as Lambda^-1 F = J M^-1 J^T F, so the same eta(T).

@@ -18,9 +18,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from primitive_rollouts import planned_rollout
 
 import reachkit  # noqa: F401  (enables float64)
+from primitive_rollouts import planned_rollout
 from reachkit import plants
 from reachkit.control.baselines.feedback_linearization import output_state
 from reachkit.control.optimal.lq import integrator_chain, minimum_energy

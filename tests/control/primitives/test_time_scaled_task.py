@@ -107,6 +107,7 @@ def test_the_same_primitives_reach_the_hand_target_in_T_over_alpha(runs, name):
     assert all(c.primitives is PRIMITIVES for c in controllers)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", list(TARGETS))
 def test_the_run_is_the_unscaled_task_reach_time_compressed(runs, fast_jit, name):
     """Appendix D's observation through the output linearization: the run at alpha is
