@@ -32,7 +32,7 @@ from ...plants import AbstractMechanicalPlant, check_mechanical, plant_name
 from ...plants.linear import double_integrator
 from ...task import Task
 from .._controller import AbstractController
-from ..optimal.minimum_jerk import MinimumJerkPlan, follow_schedule, plan_toward, reference_at
+from ..compose.minimum_jerk_reference import MinimumJerkReference, MinimumJerkState
 
 SecondaryTask = Callable[[Array], Array]
 
@@ -243,11 +243,6 @@ def io_linearizing_torque(
     return alpha @ v + beta
 
 
-class IOLinearizingState(eqx.Module):
-    task: Task
-    plan: MinimumJerkPlan
-
-
 class IOLinearizingController(AbstractController):
     """Input-output linearization (eq. 34) tracking a minimum-jerk output reference.
 
@@ -276,26 +271,20 @@ class IOLinearizingController(AbstractController):
         if self.secondary is not None:
             _check_secondary(self.model, self.secondary)
 
-    def init(self, x0: Array, task: Task) -> IOLinearizingState:
+    def init(self, x0: Array, task: Task) -> MinimumJerkState:
         if task.space != "output" or task.dim != self.model.ny:
             raise ValueError(
                 f"IOLinearizingController needs an output-space task of dimension "
                 f"{self.model.ny} for {plant_name(self.model)}, got a {task.space} task of "
                 f"dimension {task.dim}"
             )
-        z0 = output_state(self.model, x0)
-        y0, yd0 = z0[: self.model.ny], z0[self.model.ny :]
-        plan = plan_toward(task, jnp.asarray(0), jnp.asarray(0.0), (y0, yd0, jnp.zeros_like(y0)))
-        return IOLinearizingState(task, plan)
+        return MinimumJerkReference(self.model).init(x0, task)
 
-    def step(
-        self, state: IOLinearizingState, x: Array, t: Array
-    ) -> tuple[Array, IOLinearizingState]:
-        task = state.task
-        plan = follow_schedule(task, state.plan, t)
-        r, rd, rdd = reference_at(task, plan, t)
+    def step(self, state: MinimumJerkState, x: Array, t: Array) -> tuple[Array, MinimumJerkState]:
+        reference, state = MinimumJerkReference(self.model).reference(state, x, t)
         z = output_state(self.model, x)
         y, yd = z[: self.model.ny], z[self.model.ny :]
+        r, rd, rdd = reference.position, reference.velocity, reference.acceleration
         v = rdd + self.kd * (rd - yd) + self.kp * (r - y)
         u = io_linearizing_torque(
             self.model,
@@ -305,4 +294,4 @@ class IOLinearizingController(AbstractController):
             secondary=self.secondary,
             secondary_gains=self.secondary_gains,
         )
-        return u, IOLinearizingState(task, plan)
+        return u, state
