@@ -71,3 +71,15 @@ def test_bad_inputs_are_refused():
         numerical_rank([[1.0, np.nan]])
     with pytest.raises(ValueError, match="at most min"):
         singular_value_rank([1.0, 1.0, 1.0], (2, 5))
+    for atol in (-1e-3, np.inf, np.nan):
+        with pytest.raises(ValueError, match="atol"):
+            singular_value_rank([1.0], (1, 1), atol=atol)
+
+
+@pytest.mark.parametrize("atol", [1e-10, 1e-3, 0.5])
+def test_atol_raises_the_threshold_by_the_stated_data_error(atol):
+    # Singular values just above and just below sigma_max * max(m, n) * eps + atol.
+    threshold = 1.0 * rank_rtol((4, 4)) + atol
+    singular = np.array([1.0, 2.0 * threshold, 1.01 * threshold, 0.99 * threshold])
+    assert singular_value_rank(singular, (4, 4), atol=atol) == 3
+    assert singular_value_rank(singular, (4, 4)) == 4

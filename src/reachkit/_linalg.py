@@ -14,7 +14,7 @@ value moves by at most |E|_2: a computed singular value below tol(A) is
 indistinguishable from zero at working precision. The test is relative (it does not
 change when A is scaled) and treats A as exact data: a matrix that carries larger
 errors than its own rounding (e.g. a matrix computed through a matrix exponential)
-is rank deficient up to those errors, which this test does not know about.
+is rank deficient up to those errors, which the caller states as `atol`.
 
 These functions act on concrete arrays (NumPy); rank decisions validate inputs at
 the public boundary, outside `jit`.
@@ -33,13 +33,20 @@ def rank_rtol(shape: tuple[int, ...]) -> float:
     return max(shape) * float(np.finfo(float).eps)
 
 
-def singular_value_rank(singular_values: ArrayLike, shape: tuple[int, int]) -> int:
+def singular_value_rank(
+    singular_values: ArrayLike, shape: tuple[int, int], *, atol: float = 0.0
+) -> int:
     """The number of singular values of a matrix of `shape` (m, n) above
-    sigma_max * max(m, n) * eps (module docstring).
+    sigma_max * max(m, n) * eps + atol (module docstring).
 
     `singular_values` are those of the matrix (any order, e.g. from
-    `np.linalg.svd`), for callers that need them besides the rank.
+    `np.linalg.svd`), for callers that need them besides the rank. atol >= 0: a bound
+    on the 2-norm error of the matrix as data (e.g. a matrix computed through a matrix
+    exponential); by Weyl's inequality each singular value moves by at most that.
+    Raises ValueError for a negative or non-finite atol.
     """
+    if not (np.ndim(atol) == 0 and np.isfinite(atol) and atol >= 0):
+        raise ValueError(f"atol must be a finite bound >= 0, got {atol!r}")
     singular = np.asarray(singular_values, dtype=float)
     if singular.ndim != 1 or len(shape) != 2 or singular.size > min(shape):
         raise ValueError(
@@ -48,7 +55,7 @@ def singular_value_rank(singular_values: ArrayLike, shape: tuple[int, int]) -> i
         )
     if singular.size == 0:
         return 0
-    tolerance = singular.max() * rank_rtol(shape)
+    tolerance = singular.max() * rank_rtol(shape) + atol
     return int(np.sum(singular > tolerance))
 
 

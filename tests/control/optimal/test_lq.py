@@ -13,10 +13,10 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 import reachkit  # noqa: F401  (enables float64)
-from reachkit._linalg import numerical_rank
 from reachkit.control.optimal.lq import (
     FixedFinalStateLQ,
     MinimumJerk,
+    _check_controllable,
     controllability_gramian,
     integrator_chain,
     minimum_energy,
@@ -224,6 +224,7 @@ def test_gains_jit_vmap_without_nans():
         (np.eye(2, k=1), [[0], [1]], np.eye(2), np.eye(1), 0.0, "positive"),
         (np.eye(2, k=1), [[0], [1]], np.eye(2), np.eye(1), np.nan, "finite"),
         (np.diag([1.0, 2.0]), [[1], [0]], np.eye(2), np.eye(1), 1.0, "controllable"),
+        ([[800.0]], [[1.0]], np.eye(1), np.eye(1), 1.0, "finite controllability Gramian"),
     ],
 )
 def test_invalid_problems_raise(A, B, Q, R, T, message):
@@ -231,17 +232,85 @@ def test_invalid_problems_raise(A, B, Q, R, T, message):
         FixedFinalStateLQ(A, B, Q, R, T)
 
 
-@pytest.mark.parametrize(("detuning", "refused"), [(0.0, True), (1e-6, False), (1e-4, False)])
-def test_controllability_is_decided_by_the_one_rank_test(detuning, refused):
-    """A = diag(-1, -1 - d), B = [1, 1]: uncontrollable for d = 0; sigma_min / sigma_max
-    of W_T is about 0.017 d^2 otherwise. The check refuses exactly when
-    `numerical_rank(W_T)` < 2 (tolerance 2 eps sigma_max): d = 1e-6 (ratio 1.7e-14)
-    is accepted, which the former 1e-12 relative threshold refused."""
+@pytest.mark.parametrize(
+    ("detuning", "refused"), [(0.0, True), (1e-7, True), (1e-6, True), (1e-5, False), (1e-4, False)]
+)
+def test_controllability_is_decided_with_the_error_bound_of_the_gramian(detuning, refused):
+    """A = diag(-1, -1 - d), B = [1, 1], T = 1 s: uncontrollable for d = 0. With
+    w(a) = (1 - e^-a) / a, W_T = [[w(2), w(2 + d)], [w(2 + d), w(2 + 2d)]] and
+    sigma_min / sigma_max = c d^2 + O(d^3), c = (log w)''(2) / 4 = 0.0172. The check
+    refuses when sigma_min <= 2 eps sigma_max + delta; for this pair |X|_F = 2 sqrt(2),
+    |L(X)| = 3.7 and delta = 162 eps sigma_max, so the boundary is
+    c d^2 = 164 eps = 3.6e-14, d = 1.5e-6: d = 1e-7 (ratio 1.7e-16) and d = 1e-6
+    (1.7e-14, accepted by the rank test alone, which treats W_T as exact) are refused,
+    d = 1e-5 (1.7e-12) and 1e-4 accepted."""
     A, B = np.diag([-1.0, -1.0 - detuning]), np.ones((2, 1))
-    rank = numerical_rank(np.asarray(controllability_gramian(A, B, 1.0)))
-    assert (rank < 2) == refused
     if refused:
-        with pytest.raises(ValueError, match="controllable"):
+        with pytest.raises(ValueError, match="controllable.*singular values"):
             minimum_energy(A, B, 1.0)
     else:
         minimum_energy(A, B, 1.0)
+
+
+def exactly_uncontrollable_pair(rng, n, m, k):
+    """(A (n, n), B (n, m)) = (P^-1 M P / 8, P^-1 B0) with M = [[M11, M12], [0, M22]]
+    and B0 = [B1; 0] (the last k rows uncontrolled), M in integers -8..8, B0 in -2..2
+    and P unimodular (integer, det +-1, so P^-1 is integer): every product is an
+    integer product, so the float64 pair is the exact one. Also returns P, M, B0."""
+    c = n - k
+    M = rng.integers(-8, 9, size=(n, n))
+    M[c:, :c] = 0
+    B0 = rng.integers(-2, 3, size=(n, m))
+    B0[c:] = 0
+    lower = np.tril(rng.integers(-1, 2, size=(n, n)), -1) + np.eye(n, dtype=int)
+    upper = np.triu(rng.integers(-1, 2, size=(n, n)), 1) + np.eye(n, dtype=int)
+    P = (lower @ upper)[rng.permutation(n)]
+    P_inv = np.rint(np.linalg.inv(P)).astype(int)
+    assert np.array_equal(P_inv @ P, np.eye(n, dtype=int))
+    return (P_inv @ M @ P) / 8.0, (P_inv @ B0).astype(float), P, M, B0
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    n=st.integers(2, 5),
+    m=st.integers(1, 2),
+    data=st.data(),
+    seed=st.integers(0, 2**32 - 1),
+    T=st.floats(0.2, 3.0),
+)
+def test_exactly_uncontrollable_pairs_are_refused(n, m, data, seed, T):
+    """P A = (M / 8) P and P B = B0 hold exactly (checked in integers), so the last k
+    rows of P span a left invariant subspace of A orthogonal to B: (A, B) is
+    uncontrollable in float64, and the check must refuse it whatever the rounding."""
+    k = data.draw(st.integers(1, n), label="uncontrollable block size")
+    A, B, P, M, B0 = exactly_uncontrollable_pair(np.random.default_rng(seed), n, m, k)
+    A8 = (8 * A).astype(int)
+    assert np.array_equal(8 * A, A8) and np.array_equal(P @ A8, M @ P)
+    assert np.array_equal(P @ B.astype(int), B0)
+    with pytest.raises(ValueError, match="must be controllable"):
+        minimum_energy(A, B, T)
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    n=st.integers(2, 5),
+    m=st.integers(1, 2),
+    seed=st.integers(0, 2**32 - 1),
+    T=st.floats(0.5, 2.0),
+)
+def test_well_conditioned_controllable_pairs_are_accepted(n, m, seed, T):
+    """cond(W_T) < 1e6 by quadrature: sigma_min >= 1e-6 sigma_max, far above the
+    check's n eps sigma_max + delta for eigenvalues of A of order one (delta of order
+    |L(X)| (4 n + 1) |X|_F u |F|, a few hundred eps sigma_max)."""
+    A, B = random_system(np.random.default_rng(seed), n, m)
+    assume(np.linalg.cond(scipy_gramian(A, B, T, np.eye(m))) < 1e6)
+    _check_controllable(A, B, T)
+
+
+@pytest.mark.parametrize(("order", "dim"), [(2, 1), (2, 2), (3, 2)])
+@pytest.mark.parametrize("T", [0.01, 1.0, 10.0])
+def test_integrator_chains_are_accepted_over_reaching_horizons(order, dim, T):
+    """The callers' pairs (joints and task outputs (29), (35); minimum jerk's triple
+    integrator) from 10 ms to 10 s, cond(W_T) up to 7e10 (the triple integrator at
+    10 ms)."""
+    _check_controllable(*(np.asarray(v) for v in integrator_chain(order, dim)), T)

@@ -1,36 +1,56 @@
-"""Continuous-time rollouts of the primitive controllers through a target schedule.
+"""Continuous-time rollouts of the primitive controllers through a target schedule, by
+the adaptive reference (`reachkit.sim.closed_loop_reference`: diffrax Dopri8, PID
+step-size control, tolerance 1e-12).
 
-The controller follows the task's schedule at the start of each step (`follow`: it
-re-plans when the target has jumped) and its plan is evaluated at every RK4 stage
-(`planned_control`, no sample-and-hold and no re-planning inside a step). With the
-jump times on the step grid, each movement is then integrated as the continuous-time
-law it is, and a reach's error is RK4's, O(dt^4) (zero for a feedforward plan on the
-exact model: q is then cubic in t, which RK4 integrates exactly).
+A schedule is piecewise constant with jumps at known times. The controller follows it
+at each saved time (`follow`: it re-plans from the current state when the target has
+jumped, and keeps its plan otherwise), and the plan in force is integrated from there
+to the next saved time with the control at every instant (`planned_control`: no
+sample-and-hold, no re-planning inside an interval). With the jump times among the
+saved times, each movement is the continuous-time law it is, integrated to the
+reference's tolerance.
 """
 
 from __future__ import annotations
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from reachkit.sim import rk4_step
+from reachkit.sim import closed_loop_reference
 
 
-def planned_rollout(controller, plant, x0, task, dt, steps: int):
-    """States (steps + 1, nx) of `plant` under `controller` from x0 at t = 0 for the
-    task, by `steps` RK4 steps of dt (pure and jittable; dt may be traced)."""
+def _planned_control(controller, state, x, t):
+    return controller.planned_control(state, x, t)
 
-    def step(carry, k):
+
+def planned_reference(controller, plant, x0, task, dt, samples: int):
+    """States (samples + 1, nx) of `plant` under the primitive `controller` from x0 at
+    t = 0 for the task, at the times k dt [s], k = 0, ..., samples.
+
+    `init` plans at t = 0; at each k dt, `follow` re-plans if the task's segment has
+    switched, and the plan is integrated to (k + 1) dt by the reference. Every switch
+    time in (0, samples dt] must be a multiple of dt, the re-planning being at the saved
+    times: another raises (eqx.error_if, inside jit too). Pure and jittable (dt and the
+    task may be traced); the control law is passed as a pytree (eqx.Partial), so one
+    compilation of the solver serves every interval.
+    """
+    times = jnp.arange(samples + 1) * dt
+    switches = task.switch_times
+    inside = (switches > 0) & (switches <= times[-1])
+    on_grid = jnp.any(switches[:, None] == times[None, :], axis=1)
+    x0 = eqx.error_if(
+        x0, jnp.any(inside & ~on_grid), "a switch time of the task is not a multiple of dt"
+    )
+
+    def interval(carry, bounds):
         x, state = carry
-        t = k * dt
+        t, t_next = bounds
         state = controller.follow(state, x, t)
-
-        def field(y, s):
-            return plant.dynamics(y, controller.planned_control(state, y, s))
-
-        x = rk4_step(field, x, t, dt)
+        law = eqx.Partial(_planned_control, controller, state)
+        x = closed_loop_reference(plant, law, x, t_next, t0=t)
         return (x, state), x
 
     carry = (x0, controller.init(x0, task))
-    _, states = jax.lax.scan(step, carry, jnp.arange(steps))
+    _, states = jax.lax.scan(interval, carry, (times[:-1], times[1:]))
     return jnp.concatenate([x0[None], states])

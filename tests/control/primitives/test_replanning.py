@@ -2,11 +2,12 @@
 the primitives from the current state, x0 := x(t), t0 := t, with the combinators of the
 new target (Note 1's primitives Phi^k(x(t0), x(t), t - t0)), and reach it at t0 + T.
 
-Every controller is rolled out in continuous time (`primitive_rollouts`, beside this file:
-the plan of the segment in force at every RK4 stage, the jump on the step grid) with a
-jump at mid-movement. Step lengths are powers of two, so the jump time, t - t0 and the arrival
-time t0 + T are exact in binary and a re-planned movement repeats a fresh controller's
-arithmetic.
+Every controller is rolled out in continuous time with a jump at mid-movement
+(`primitive_rollouts`, beside this file: the adaptive reference, diffrax Dopri8 to 1e-12,
+integrating the plan of the segment in force, re-planned at the jump, which is a saved
+time). The laws are exact on their plants, so a reach's error at t_jump + T is the
+reference's alone, and a re-planned movement equals a fresh controller started at the
+jump's state to the reference's tolerance.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ import numpy as np
 import pytest
 
 import reachkit  # noqa: F401  (enables float64)
-from primitive_rollouts import planned_rollout
+from primitive_rollouts import planned_reference
 from reachkit import plants
 from reachkit.control.baselines.feedback_linearization import output_state
 from reachkit.control.optimal.lq import integrator_chain, minimum_energy
@@ -40,10 +41,18 @@ from reachkit.sim import simulate
 from reachkit.task import Task
 
 T = 0.5  # the primitives' movement time [s]
-STEPS = 128  # RK4 steps per movement: dt = T / 128 = 2^-8 s (2^-9 s at alpha = 2)
-JUMP = STEPS // 2  # the target jumps at mid-movement, on the step grid
-HORIZON = JUMP + STEPS  # the rollout ends when the re-planned movement does
+SAMPLES = 8  # saved states per movement, every T / 8 (/ alpha): exact in binary
+JUMP = SAMPLES // 2  # the target jumps at mid-movement, a saved time
+HORIZON = JUMP + SAMPLES  # the rollout ends when the re-planned movement does
+STEPS = 128  # `simulate`'s steps per movement, dt = 2^-8 s, in the test through it
 ROUND_OFF = 1e-12  # [rad, rad/s]: the same arithmetic (bit-identical seen)
+# [rad, rad/s] or [m, m/s]: the reference's error over a movement, at most its steps
+# (< 50 over the SAMPLES intervals; 16 to 31 seen) times the per-step tolerance
+# 1e-12 (1 + |x|) in the RMS norm (a component: sqrt(nx) = 2 times it), |x| < 4.2 on the
+# jump runs, times the error growth along the flow (< 5): 3e-9 (2e-15 to 2e-14
+# measured). At t_jump + T only the re-planned movement's error is left: the plan starts
+# from the state the reference reached at the jump, whatever its error.
+REFERENCE = 3e-9
 GAIN = np.hstack([-100.0 * np.eye(2), -20.0 * np.eye(2)])  # G = [-Kp I, -Kd I], eq. (26)
 
 ARM = plants.get("nori_frezza_arm")
@@ -60,8 +69,9 @@ def _vertices():
 @dataclass(frozen=True)
 class Case:
     """A controller on its plant, a start x0, the first target and the target it jumps
-    to (fixed, or moving with `velocity`), and the bound on the reach error at the end.
-    """
+    to (fixed, or moving with `velocity`). Every controller's law is exact on its plant
+    (the model is the plant, or the parameter-invariant set's chain), so one bound,
+    REFERENCE, holds for all."""
 
     controller: object
     plant: object
@@ -70,7 +80,6 @@ class Case:
     first: tuple
     second: tuple
     velocity: tuple
-    tolerance: float
 
     @property
     def movement_time(self) -> float:
@@ -85,31 +94,19 @@ HAND = {"space": "output", "x0": (0.6, 1.7, 0.0, 0.0), "first": (-0.05, 0.55)}
 HAND_TARGETS = {"second": (0.12, 0.42), "velocity": (0.1, -0.1)}  # [m], [m/s]
 ENERGY = minimum_energy(*integrator_chain(2, 2), T)  # y'' = v or qdd = v, p = m = 2
 
-# Tolerances. Feedforward minimum-energy primitives on the exact model make the joint
-# acceleration of the linearized chain affine in t, so q is cubic and RK4 exact:
-# round-off only (1e-14 seen, 1e-12 asserted). Task-space primitives make the hand, not
-# the joints, cubic: the joint motion RK4 integrates is not polynomial and its global
-# error is O(dt^4): test_task_primitives measures 1e-7 at dt = 5 ms (and the fourth
-# order), so <= 4e-8 at dt = 3.9 ms (the time-scaled run at 1.95 ms is the same run in
-# normalized time); 4e-9 to 6e-9 seen, 1e-7 asserted.
-EXACT, RK4_TASK = 1e-12, 1e-7
 CASES = {
-    "chain": lambda: Case(
-        ChainPrimitives(ARM, T), ARM, **JOINT, velocity=JOINT_VELOCITY, tolerance=EXACT
-    ),
+    "chain": lambda: Case(ChainPrimitives(ARM, T), ARM, **JOINT, velocity=JOINT_VELOCITY),
     "time_scaled": lambda: Case(
         TimeScaledController(ARM, TimeScaledPrimitives(ENERGY), 2.0),
         ARM,
         **JOINT,
         velocity=JOINT_VELOCITY,
-        tolerance=EXACT,
     ),
     "parameter_invariant": lambda: Case(
         ParameterInvariantPrimitives(_vertices(), T).for_chain(GROWN),
         GROWN,
         **JOINT,
         velocity=JOINT_VELOCITY,
-        tolerance=EXACT,
     ),
     "task": lambda: Case(
         TaskPrimitiveController(
@@ -121,14 +118,12 @@ CASES = {
         ARM,
         **HAND,
         **HAND_TARGETS,
-        tolerance=RK4_TASK,
     ),
     "time_scaled_task": lambda: Case(
         TimeScaledTaskController(ARM, TimeScaledPrimitives(ENERGY), 2.0),
         ARM,
         **HAND,
         **HAND_TARGETS,
-        tolerance=RK4_TASK,
     ),
 }
 
@@ -153,7 +148,7 @@ def _tasks(case: Case) -> dict[str, Task]:
     duration, space = case.movement_time, case.space
     first, second = np.array([case.first, case.second])
     velocity, rest = np.asarray(case.velocity), np.zeros_like(first)
-    jump, never = JUMP * duration / STEPS, 2 * HORIZON * duration / STEPS
+    jump, never = JUMP * duration / SAMPLES, 2 * HORIZON * duration / SAMPLES
 
     def schedule(targets, velocities, switch):
         return Task(
@@ -175,14 +170,14 @@ def _tasks(case: Case) -> dict[str, Task]:
 
 def _rollout(pair, x0, task, dt):
     controller, plant = pair
-    return planned_rollout(controller, plant, x0, task, dt, HORIZON)
+    return planned_reference(controller, plant, x0, task, dt, HORIZON)
 
 
 def _case_runs(run, name: str):
     """The case and its rollouts (HORIZON + 1, nx) as NumPy, keyed as `_tasks`."""
     case = CASES[name]()
     tasks = _tasks(case)
-    dt = jnp.asarray(case.movement_time / STEPS)
+    dt = jnp.asarray(case.movement_time / SAMPLES)
     pair = (case.controller, case.plant)
     x0 = jnp.asarray(case.x0)
     states = {key: np.asarray(run(pair, x0, tasks[key], dt)) for key in ("jump", "jump_moving")}
@@ -216,6 +211,8 @@ def _task_state(case: Case, x) -> np.ndarray:
 
 @pytest.mark.parametrize("name", CASE_PARAMS)
 def test_before_the_jump_the_run_is_the_single_target_run(runs, name):
+    """Until the jump both runs integrate the same plan by the same compiled reference:
+    the same arithmetic."""
     _, states = runs(name)
     for key in ("jump", "jump_moving"):
         np.testing.assert_allclose(
@@ -230,7 +227,7 @@ def test_after_the_jump_the_run_is_a_fresh_controller_started_at_the_jump(runs, 
     _, states = runs(name)
     for key, fresh in (("jump", "fresh"), ("jump_moving", "fresh_moving")):
         np.testing.assert_allclose(
-            states[key][JUMP:], states[fresh][: STEPS + 1], rtol=0, atol=ROUND_OFF
+            states[key][JUMP:], states[fresh][: SAMPLES + 1], rtol=0, atol=2 * REFERENCE
         )
 
 
@@ -244,11 +241,9 @@ def test_the_jump_reaches_the_second_target_at_t_jump_plus_T(runs, name):
     second, velocity = np.asarray(case.second), np.asarray(case.velocity)
     rest = np.concatenate([second, np.zeros_like(second)])
     intercept = np.concatenate([second + velocity * case.movement_time, velocity])
+    np.testing.assert_allclose(_task_state(case, states["jump"][-1]), rest, rtol=0, atol=REFERENCE)
     np.testing.assert_allclose(
-        _task_state(case, states["jump"][-1]), rest, rtol=0, atol=case.tolerance
-    )
-    np.testing.assert_allclose(
-        _task_state(case, states["jump_moving"][-1]), intercept, rtol=0, atol=case.tolerance
+        _task_state(case, states["jump_moving"][-1]), intercept, rtol=0, atol=REFERENCE
     )
     first = np.concatenate([case.first, np.zeros_like(second)])
     assert np.abs(_task_state(case, states["jump"][JUMP]) - first).max() > 0.05
@@ -272,7 +267,7 @@ def test_step_replans_at_the_switch_and_keeps_the_plan_between():
     at the switch x0 := x, t0 := t and the combinators become the new target's, and the
     torque is the fresh primitives' at elapsed time 0; later the new plan is kept."""
     controller = ChainPrimitives(ARM, T, feedback=GAIN)
-    case = Case(controller, ARM, **JOINT, velocity=JOINT_VELOCITY, tolerance=0.0)
+    case = Case(controller, ARM, **JOINT, velocity=JOINT_VELOCITY)
     task = _tasks(case)["jump"]
     state0 = controller.init(jnp.asarray(case.x0), task)
     t_jump, x = task.switch_times[1], jnp.array([0.5, 1.0, 0.8, -0.4])
@@ -303,9 +298,9 @@ def test_simulate_replans_at_the_jump():
     """Through `simulate` (`step` at the start of each step, the control held over it):
     from the jump on, the rollout is a fresh controller's from the jump's state."""
     controller = ChainPrimitives(ARM, T, feedback=GAIN)
-    case = Case(controller, ARM, **JOINT, velocity=JOINT_VELOCITY, tolerance=0.0)
-    tasks, dt = _tasks(case), T / STEPS
-    x0 = jnp.asarray(case.x0)
-    jump = np.asarray(simulate(ARM, controller, x0, tasks["jump"], dt, HORIZON).states)
-    fresh = simulate(ARM, controller, jnp.asarray(jump[JUMP]), tasks["fresh"], dt, HORIZON)
-    np.testing.assert_allclose(jump[JUMP:], fresh.states[: STEPS + 1], rtol=0, atol=ROUND_OFF)
+    case = Case(controller, ARM, **JOINT, velocity=JOINT_VELOCITY)
+    tasks, dt, k_jump = _tasks(case), T / STEPS, STEPS // 2
+    x0, horizon = jnp.asarray(case.x0), k_jump + STEPS
+    jump = np.asarray(simulate(ARM, controller, x0, tasks["jump"], dt, horizon).states)
+    fresh = simulate(ARM, controller, jnp.asarray(jump[k_jump]), tasks["fresh"], dt, horizon)
+    np.testing.assert_allclose(jump[k_jump:], fresh.states[: STEPS + 1], rtol=0, atol=ROUND_OFF)

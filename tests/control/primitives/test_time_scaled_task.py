@@ -4,8 +4,10 @@ primitives (Appendix D, eqs. (62)-(63)) on the input-output linearized chain y''
 the Table 1 arm's hand to z_f = [y_f, y'_f] in T / alpha for every alpha; re-planning
 at target jumps is tested with the other primitive controllers (test_replanning).
 
-Rollouts are continuous-time (`primitive_rollouts`: the control at every RK4 stage)
-with STEPS steps per movement, whatever its duration.
+Rollouts are continuous-time (`primitive_rollouts`: the adaptive reference, diffrax
+Dopri8 to 1e-12, with the control at every instant), saved SAMPLES times per movement,
+whatever its duration. The laws are exact on the arm's own model, so what is left at
+T / alpha is the reference's error (REFERENCE).
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ import numpy as np
 import pytest
 
 import reachkit  # noqa: F401  (enables float64)
-from primitive_rollouts import planned_rollout
+from primitive_rollouts import planned_reference
 from reachkit import plants
 from reachkit.control.baselines.feedback_linearization import io_linearization, output_state
 from reachkit.control.optimal.lq import integrator_chain, minimum_energy
@@ -31,7 +33,7 @@ from reachkit.control.primitives.time_scaling import (
 from reachkit.task import Task
 
 T = 0.5  # the primitives' (unscaled) movement time [s]
-STEPS = 128
+SAMPLES = 8  # saved states per movement, every T / (8 alpha)
 ALPHAS = (0.5, 1.0, 2.0)
 GAIN = np.hstack([-100.0 * np.eye(2), -20.0 * np.eye(2)])  # G on the hand error [y, y']
 ARM = plants.get("nori_frezza_arm")  # p = m = 2
@@ -42,11 +44,11 @@ TARGETS = {  # z_f = [y_f, y'_f] [m, m/s] of the Table 1 arm, inside its workspa
     "rest": np.array([0.12, 0.42, 0.0, 0.0]),
     "moving": np.array([-0.05, 0.55, 0.1, -0.1]),
 }
-# The endpoint error is RK4's, O(dt^4): test_task_primitives measures 1e-7 at dt = 5 ms
-# for these task primitives, so <= 4e-8 at T / STEPS = 3.9 ms; a run at alpha is the
-# alpha = 1 run in normalized time (below), so the bound holds for every alpha in
-# [m, m/s] after scaling the velocity by alpha (at most 2 here); 1e-7 asserted.
-RK4_TASK = 1e-7
+# [m, m/s] (z) or [rad, rad/s] (x): the reference's error over a movement, at most its
+# steps (< 50 over the SAMPLES intervals; 36 to 42 seen) times the per-step tolerance
+# 1e-12 (1 + |x|) in the RMS norm (a component: sqrt(nx) <= 2.5 times it), |x| < 3.1,
+# times the error growth along the flow and into z (< 5): 3e-9 (4e-15 to 9e-14 measured).
+REFERENCE = 3e-9
 
 
 def _reach_task(z_f, duration) -> Task:
@@ -56,20 +58,20 @@ def _reach_task(z_f, duration) -> Task:
 
 
 def _scaled_run(pair, x0, z_f, alpha):
-    """States (STEPS + 1, nx) under `TimeScaledTaskController(model, primitives, alpha)`
+    """States (SAMPLES + 1, nx) under `TimeScaledTaskController(model, primitives, alpha)`
     toward z_f in T / alpha; alpha is traced (one compilation for every alpha)."""
     plant, model, primitives = pair
     controller = TimeScaledTaskController(model, primitives, alpha)
     duration = controller.movement_time
     task = _reach_task(z_f, duration)
-    return planned_rollout(controller, plant, x0, task, duration / STEPS, STEPS)
+    return planned_reference(controller, plant, x0, task, duration / SAMPLES, SAMPLES)
 
 
 def _unscaled_run(pair, x0, z_f):
-    """States (STEPS + 1, nx) under section 6.1.2's `TaskPrimitiveController` (a
+    """States (SAMPLES + 1, nx) under section 6.1.2's `TaskPrimitiveController` (a
     `PrimitiveSet` of 2p + 1 primitives, independent code) toward z_f in T."""
     plant, controller = pair
-    return planned_rollout(controller, plant, x0, _reach_task(z_f, T), T / STEPS, STEPS)
+    return planned_reference(controller, plant, x0, _reach_task(z_f, T), T / SAMPLES, SAMPLES)
 
 
 @pytest.fixture(scope="module")
@@ -97,10 +99,7 @@ def test_the_same_primitives_reach_the_hand_target_in_T_over_alpha(runs, name):
     for alpha in ALPHAS:
         z = np.asarray(_output_state(ARM, jnp.asarray(runs[name, alpha])))
         assert np.all(np.isfinite(z))
-        scale = np.array([1.0, 1.0, alpha, alpha])  # velocity errors scale with alpha
-        np.testing.assert_allclose(
-            z[-1] / scale, z_f / scale, rtol=0, atol=RK4_TASK, err_msg=f"alpha = {alpha}"
-        )
+        np.testing.assert_allclose(z[-1], z_f, rtol=0, atol=REFERENCE, err_msg=f"alpha = {alpha}")
     combinators = [TimeScaledTaskController(ARM, PRIMITIVES, a).combinators(z_f) for a in ALPHAS]
     assert np.abs(combinators[0] - combinators[2]).max() > 0.1
     controllers = [TimeScaledTaskController(ARM, PRIMITIVES, a) for a in ALPHAS]
@@ -114,8 +113,9 @@ def test_the_run_is_the_unscaled_task_reach_time_compressed(runs, fast_jit, name
     the T-long reach of section 6.1.2's `TaskPrimitiveController` (2p + 1 primitives,
     the same G on z - z_d) between the velocity-rescaled states D_alpha x0, D_alpha z_f,
     compressed in time: q_alpha(t) = q_1(alpha t), qd_alpha(t) = alpha qd_1(alpha t).
-    RK4 is covariant under the time scaling, so the two discrete runs agree to round-off
-    (sample k is the normalized time k T / STEPS in both; 1e-14 seen)."""
+    Sample k is the normalized time k T / SAMPLES in both runs; each is the exact law to
+    the reference's error, so they agree to twice it, alpha + 1 times it on the scaled
+    velocities."""
     reference = TaskPrimitiveController(ARM, task_primitive_set(2, T, feedback=GAIN))
     run = fast_jit(_unscaled_run)
     z_f = TARGETS[name]
@@ -128,8 +128,10 @@ def test_the_run_is_the_unscaled_task_reach_time_compressed(runs, fast_jit, name
             )
         )
         scaled = runs[name, alpha]
-        np.testing.assert_allclose(scaled[:, :2], unscaled[:, :2], rtol=0, atol=1e-12)
-        np.testing.assert_allclose(scaled[:, 2:], alpha * unscaled[:, 2:], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(scaled[:, :2], unscaled[:, :2], rtol=0, atol=2 * REFERENCE)
+        np.testing.assert_allclose(
+            scaled[:, 2:], alpha * unscaled[:, 2:], rtol=0, atol=(1 + alpha) * REFERENCE
+        )
 
 
 def _probe(pair, x0, x, t, z_f, alpha):
@@ -177,12 +179,11 @@ def test_a_redundant_chain_reaches_with_null_space_damping(fast_jit):
     def run(pair, x0, z_f):
         controller, plant = pair
         task = _reach_task(z_f, duration)
-        return planned_rollout(controller, plant, x0, task, duration / STEPS, STEPS)
+        return planned_reference(controller, plant, x0, task, duration / SAMPLES, SAMPLES)
 
     states = np.asarray(fast_jit(run)((controller, PLANAR3), x0, z_f))
     z_T = np.asarray(_output_state(PLANAR3, jnp.asarray(states[-1:])))[0]
-    scale = np.array([1.0, 1.0, 2.0, 2.0])
-    np.testing.assert_allclose(z_T / scale, z_f / scale, rtol=0, atol=RK4_TASK)
+    np.testing.assert_allclose(z_T, z_f, rtol=0, atol=REFERENCE)
 
 
 def test_bad_inputs_are_refused():

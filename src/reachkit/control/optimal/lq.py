@@ -12,6 +12,10 @@ Nori, F. & Frezza, R. (2005). Biologically inspired control of a kinematic chain
 Lewis, F. L. & Syrmos, V. L. (1995). Optimal Control, section 3.3 (fixed final state).
 Van Loan, C. F. (1978). Computing integrals involving the matrix exponential.
     IEEE Trans. Automatic Control 23(3), 395-404.
+Al-Mohy, A. H. & Higham, N. J. (2009). A new scaling and squaring algorithm for the
+    matrix exponential. SIAM J. Matrix Anal. Appl. 31(3), 970-989.
+Higham, N. J. (2008). Functions of Matrices, sections 3.1, 10.2 and 10.3 (conditioning
+    and rounding errors of e^X).
 Flash, T. & Hogan, N. (1985). The coordination of arm movements. J. Neurosci. 5(7).
 """
 
@@ -23,10 +27,11 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+import scipy.linalg
 from jax import Array
 from jax.scipy.linalg import expm
 
-from ..._linalg import singular_value_rank
+from ..._linalg import rank_rtol, singular_value_rank
 from ..._validate import (
     check_finite,
     check_positive,
@@ -49,27 +54,102 @@ def controllability_gramian(A: Array, B: Array, T: Array, R: Array | None = None
     [[., F12], [0, F22]] and W_T = F22^T F12. Pure and jittable.
     """
     A, B = jnp.asarray(A, jnp.float64), jnp.asarray(B, jnp.float64)
-    n = A.shape[0]
     weighted = B @ B.T if R is None else B @ jnp.linalg.solve(R, B.T)
-    block = jnp.block([[-A, weighted], [jnp.zeros((n, n)), A.T]])
-    flow = _expm(block * T)
+    return _gramian_from_flow(_expm(_van_loan_block(A, weighted, T, jnp)), A.shape[0])
+
+
+def _van_loan_block(A, weighted, T, xp):
+    """X = [[-A, G], [0, A^T]] T (2n, 2n) for G = B R^-1 B^T (n, n), in the array
+    module `xp` (numpy or jax.numpy): exp(X) = [[., F12], [0, F22]] (Van Loan 1978)."""
+    n = A.shape[0]
+    return xp.block([[-A, weighted], [xp.zeros((n, n)), A.T]]) * T
+
+
+def _gramian_from_flow(flow, n: int):
+    """W_T = F22^T F12 (n, n), symmetrized, from flow = exp(X) (2n, 2n) of
+    `_van_loan_block`."""
     gramian = flow[n:, n:].T @ flow[:n, n:]
     return 0.5 * (gramian + gramian.T)
 
 
-def _check_controllable(A: Array, B: Array, T: Array, R: Array) -> None:
-    """Raise ValueError unless the Gramian W_T of (A, B) has full rank n (reachkit's one
-    rank test, `reachkit._linalg`)."""
-    if not is_concrete(A, B, T, R):
+def _gramian_error_bound(block: np.ndarray, B: np.ndarray, T: float, flow: np.ndarray) -> float:
+    """delta: a first-order bound on |W - W_T|_2, the error of W = `_gramian_from_flow`
+    computed from flow = `scipy.linalg.expm(block)`, block = X of `_van_loan_block`
+    (2n, 2n) for G = B B^T, B (n, m), T (s). Norms: F Frobenius, 2 spectral; u = eps / 2.
+
+    1. Backward error of the exponential: flow = e^{X + dX} with
+       |dX|_F <= u ((4 n + 1) |X|_F + m T |B|_F^2): the entries of X = [[-A, B B^T],
+       [0, A^T]] T rounded (u |X|_F + m u T |B|_F^2 for the products B B^T), the
+       Pade truncation of Al-Mohy & Higham (2009) (|dX|_1 <= u |X|_1, so
+       |dX|_F <= 2 n u |X|_F for the size N = 2 n of X), and its rounding errors
+       taken to be of the same order (Higham 2008, section 10.3: rounding in the
+       scaling and squaring method has no rigorous bound; a backward error of order u
+       is what the algorithm is designed for).
+    2. Forward error: |dF|_F = |flow - e^X|_F <= |L(X)| |dX|_F, where
+       |L(X)| = kappa(X) |e^X|_F / |X|_F is the norm of the Frechet derivative and
+       kappa(X) the relative condition number of the exponential,
+       `scipy.linalg.expm_cond` (Higham 2008, section 10.2).
+    3. The product W = F22^T F12 (inner size n) and its symmetrization add
+       |dF|_F (|F12|_2 + |F22|_2) + (n + 1) u |F22|_F |F12|_F.
+
+    For an exactly uncontrollable pair, any polynomial p(X) in place of e^X (the Pade
+    truncation included) still gives a singular p(X)22^T p(X)12, so rounding alone
+    moves sigma_min(W) off zero, and by at most delta (Weyl's inequality).
+    """
+    n, m = B.shape
+    u = float(np.finfo(float).eps) / 2
+    F12, F22 = flow[:n, n:], flow[n:, n:]
+    x_norm = np.linalg.norm(block)
+    if x_norm == 0.0:  # X = 0: e^X = I and W = 0, both exact
+        return 0.0
+    frechet = scipy.linalg.expm_cond(block) * np.linalg.norm(flow) / x_norm
+    flow_error = frechet * u * ((4 * n + 1) * x_norm + m * T * np.linalg.norm(B) ** 2)
+    spectral = np.linalg.norm(F12, 2) + np.linalg.norm(F22, 2)
+    product_error = (n + 1) * u * np.linalg.norm(F22) * np.linalg.norm(F12)
+    return float(flow_error * spectral + product_error)
+
+
+def _check_controllable(A: Array, B: Array, T: Array) -> None:
+    """Raise ValueError unless (A, B) (n, n), (n, m) is controllable over T (s).
+
+    (A, B) is controllable when all n singular values of its Gramian W_T (R = I:
+    controllability does not depend on R > 0) exceed n eps sigma_max + delta:
+    reachkit's rank tolerance (`reachkit._linalg`, which treats the matrix as exact
+    data) plus delta, the error bound of the computed W_T (`_gramian_error_bound`).
+    An exactly uncontrollable pair is refused (to first order in u, with the rounding
+    assumption of `_gramian_error_bound`); a controllable one is accepted when
+    sigma_min(W_T) > 2 (delta + n eps sigma_max).
+
+    W_T is computed here with `scipy.linalg.expm`, whose backward error the bound
+    uses, not with `jax.scipy.linalg.expm`: that one scales X by
+    2^-floor(log2(|X|_1 / theta_13)), which leaves |X / 2^s|_1 up to 2 theta_13, beyond
+    the range where its degree-13 Pade approximant has backward error u.
+    """
+    if not is_concrete(A, B, T):
         return
-    gramian = np.asarray(controllability_gramian(A, B, T, R))
+    A, B, T = np.asarray(A, float), np.asarray(B, float), float(T)
+    n = A.shape[0]
+    block = _van_loan_block(A, B @ B.T, T, np)
+    with np.errstate(over="ignore", invalid="ignore"):  # reported below
+        flow = scipy.linalg.expm(block)
+        gramian = _gramian_from_flow(flow, n)
+    if not np.all(np.isfinite(gramian)):
+        raise ValueError(
+            f"(A, B) must have a finite controllability Gramian over T = {T} s: "
+            f"exp([[-A, B B^T], [0, A^T]] T) or W_T overflows; expected a shorter T "
+            f"or a smaller |A| T"
+        )
     singular = np.linalg.svd(gramian, compute_uv=False)
-    rank = singular_value_rank(singular, gramian.shape)
-    if rank < A.shape[0]:
+    bound = _gramian_error_bound(block, B, T, flow)
+    threshold = singular.max() * rank_rtol(gramian.shape) + bound
+    rank = singular_value_rank(singular, gramian.shape, atol=bound)
+    if rank < n:
         raise ValueError(
             f"(A, B) must be controllable: the controllability Gramian W_T over T = "
-            f"{float(T)} s has rank {rank} < n = {A.shape[0]} (singular values "
-            f"{singular.tolist()})"
+            f"{T} s has singular values {singular.tolist()}, {rank} of them above "
+            f"n eps sigma_max + delta = {threshold:.3g} (the rank tolerance plus "
+            f"delta = {bound:.3g}, the error bound of the computed W_T); expected all "
+            f"n = {n} above it"
         )
 
 
@@ -104,7 +184,7 @@ def _check_problem(A: Array, B: Array, Q: Array, R: Array, T: Array) -> None:
     check_positive("T (movement time, s)", T)
     _check_positive_semidefinite("Q", Q)
     check_symmetric_positive_definite("R", R)
-    _check_controllable(A, B, T, R)
+    _check_controllable(A, B, T)
 
 
 class AbstractFixedFinalState(eqx.Module):
@@ -154,10 +234,12 @@ class FixedFinalStateLQ(AbstractFixedFinalState):
     Accuracy: the blocks of e^{M T} grow as e^{mu T}, mu the largest real part of
     the eigenvalues of M, and z*(T) misses zf by about eps e^{2 mu T} |z|: 1e-12 for
     mu T < 5, the range of the seed's reaching problems (mu T = 14 loses 6 digits).
-    Controllability is decided by reachkit's one rank test on W_T (singular values
-    above n eps sigma_max, `reachkit._linalg`): a nearly uncontrollable pair passes
-    while cond(W_T) < 1 / (n eps), and its gains then carry relative errors up to
-    about cond(W_T) eps.
+    Controllability is decided on the Gramian W_T (R = I): every singular value must
+    exceed reachkit's rank tolerance n eps sigma_max (`reachkit._linalg`) plus delta,
+    a first-order bound on the error of the computed W_T (`_gramian_error_bound`).
+    An exactly uncontrollable pair is refused; a nearly uncontrollable one passes
+    when sigma_min(W_T) > 2 (delta + n eps sigma_max), and its gains then carry
+    relative errors up to about cond(W_T) eps.
 
     Parameters
     ----------
@@ -170,7 +252,8 @@ class FixedFinalStateLQ(AbstractFixedFinalState):
     Raises
     ------
     ValueError: a shape, a non-finite value, Q not symmetric PSD, R not SPD, T <= 0,
-        or (A, B) not controllable (rank-deficient Gramian).
+        or (A, B) not controllable (a singular value of W_T within the rank
+        tolerance plus the error bound of zero), or a Gramian that overflows.
     """
 
     A: Array
