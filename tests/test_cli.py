@@ -10,7 +10,6 @@ from typer.testing import CliRunner
 
 from reachkit import experiments, plants
 from reachkit.cli import app, default_q0
-from reachkit.experiments import base as experiments_base
 
 runner = CliRunner(env={"COLUMNS": "200"})
 
@@ -36,37 +35,33 @@ def test_list_shows_exactly_the_registered_experiments():
     assert listed == experiments.ids() and "demo-nf-circle" in listed
 
 
-def test_run_demo_writes_checks_and_figures(tmp_path):
-    result = invoke("run", "demo-nf-circle", "--quick", "--out", str(tmp_path))
+def test_run_writes_checks_and_figures_and_prints_the_tables(tmp_path):
+    # nf-fig4-table5: the fastest real experiment at quick size (no rollout).
+    result = invoke("run", "nf-fig4-table5", "--quick", "--out", str(tmp_path))
     assert result.exit_code == 0, result.output
-    folder = tmp_path / "demo-nf-circle"
+    folder = tmp_path / "nf-fig4-table5"
     records = json.loads((folder / "checks.json").read_text())
-    assert records and all(r["passed"] for r in records)
-    assert (folder / "reaches.png").stat().st_size > 0 and (folder / "arrays.npz").exists()
-    assert "reaches per target" in result.output and "all invariants passed" in result.output
+    assert records and all(r["passed"] for r in records if r["kind"] == "invariant")
+    assert (folder / "fig4.png").stat().st_size > 0 and (folder / "arrays.npz").exists()
+    assert "convergence points" in result.output and "all invariants passed" in result.output
 
 
-def test_reproduce_runs_every_registered_experiment(tmp_path, monkeypatch):
-    # Each experiment's own test runs it; here two cheap ones stand for the registry.
-    registry = experiments_base._REGISTRY
-    kept = {i: registry[i] for i in ("demo-nf-circle", "nf-fig4-table5")}
-    monkeypatch.setattr(experiments_base, "_REGISTRY", kept)
-    result = invoke("reproduce", "--quick", "--out", str(tmp_path))
-    assert result.exit_code == 0, result.output
-    assert "Summary" in result.output and "all invariants passed" in result.output
-    for experiment_id in kept:
-        assert (tmp_path / experiment_id / "checks.json").exists()
-        provenance = json.loads((tmp_path / experiment_id / "provenance.json").read_text())
-        assert provenance["experiment"] == experiment_id and provenance["options"]["quick"]
+# `reproduce` on toy experiments: tests/experiments/test_framework.py; on two real ones
+# with the report parsed: tests/report/test_reproduce.py.
 
 
 @pytest.mark.slow
 def test_reproduce_runs_all_experiments(tmp_path):
     result = invoke("reproduce", "--quick", "--out", str(tmp_path))
     assert result.exit_code == 0, result.output
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    listed = [e["id"] for group in summary["groups"] for e in group["experiments"]]
+    assert listed == experiments.ordered_ids()
     for experiment_id in experiments.ids():
         assert (tmp_path / experiment_id / "checks.json").exists()
-        assert (tmp_path / experiment_id / "provenance.json").exists()
+        provenance = json.loads((tmp_path / experiment_id / "provenance.json").read_text())
+        assert provenance["options"]["size"] == "quick" and provenance["complete"] is True
+    assert (tmp_path / "report.html").exists() and (tmp_path / "report.md").exists()
 
 
 def test_run_unknown_experiment_exits_cleanly():

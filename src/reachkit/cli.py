@@ -6,7 +6,10 @@ Generated results go below ``results/`` in the current directory unless
 
 from __future__ import annotations
 
+import shlex
+import time
 from contextlib import contextmanager
+from datetime import UTC, datetime
 from enum import StrEnum
 from pathlib import Path
 from typing import Annotated, NoReturn
@@ -17,13 +20,26 @@ import typer
 from matplotlib.figure import Figure
 from rich.console import Console
 from rich.markup import escape
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, SpinnerColumn, TimeElapsedColumn
+from rich.progress import BarColumn, Progress, SpinnerColumn, TimeElapsedColumn
 from rich.table import Table
 
 from . import analysis, experiments, plants
 from .control import ComputedTorque, JointPD
 from .plants import Chain
-from .report import ExperimentOutcome, run_experiment, summary_table
+from .report import (
+    ExperimentOutcome,
+    compact_line,
+    environment,
+    load_outcome,
+    read_arrays,
+    read_outcome,
+    run_experiment,
+    select_ids,
+    summary_table,
+)
+from .report.document import write_report
+from .report.runner import ERROR_FILE, format_seconds, print_outcome
+from .report.timings import expected_run_seconds
 from .sim import Task, Trajectory, simulate
 
 app = typer.Typer(
@@ -241,26 +257,44 @@ def list_experiments() -> None:
     Console().print(table)
 
 
-def _run_one(experiment_id: str, out: Path, quick: bool, console: Console) -> ExperimentOutcome:
-    """Run one experiment under a spinner; unknown ids exit cleanly."""
+#: The size options of `run` and `reproduce`.
+QUICK_HELP = "A CI-sized smoke run."
+FULL_HELP = "The seeds' sizes where they state one, larger samples otherwise (long)."
+
+
+def _size(quick: bool, full: bool) -> str:
+    """The run size that the --quick and --full flags select."""
+    if quick and full:
+        _fail("--quick and --full are exclusive: give one of them, or neither for the default size")
+    return "quick" if quick else "full" if full else "default"
+
+
+def _known(experiment_id: str) -> None:
+    """Exit cleanly, listing the known ids, when `experiment_id` is not registered."""
     try:
         experiments.get(experiment_id)
     except ValueError as error:
         _fail(str(error))
-    with _spinner(console, f"running {experiment_id}"):
-        return run_experiment(experiment_id, out, quick=quick, console=console)
 
 
 @app.command()
 def run(
     experiment_id: Annotated[str, typer.Argument(metavar="ID", help="See `reachkit list`.")],
-    quick: Annotated[bool, typer.Option(help="A CI-sized run.")] = False,
+    quick: Annotated[bool, typer.Option("--quick", help=QUICK_HELP)] = False,
+    full: Annotated[bool, typer.Option("--full", help=FULL_HELP)] = False,
     out: Annotated[Path, typer.Option(help="Output folder (writes OUT/ID/).")] = DEFAULT_OUT,
 ) -> None:
-    """Run one experiment; the exit status is 1 when an invariant fails or a figure
-    cannot be written."""
+    """Run one experiment and print its tables and checks; the exit status is 1 when an
+    invariant fails, a figure cannot be written or the experiment raises."""
+    size = _size(quick, full)
+    _known(experiment_id)
     console = Console()
-    outcome = _run_one(experiment_id, out, quick, console)
+    with _spinner(console, f"running {experiment_id} ({size})"):
+        outcome = run_experiment(experiment_id, out, size, console=console)
+    if outcome.error:
+        console.print(
+            f"[bold red]raised[/] (traceback in {escape(str(outcome.folder / ERROR_FILE))})"
+        )
     if outcome.failed_invariants:
         console.print(f"[bold red]{len(outcome.failed_invariants)} invariant(s) FAILED[/]")
     if outcome.plot_error:
@@ -270,36 +304,192 @@ def run(
     console.print("[green]all invariants passed[/]")
 
 
-@app.command()
-def reproduce(
-    quick: Annotated[bool, typer.Option(help="CI-sized runs.")] = False,
-    out: Annotated[Path, typer.Option(help="Output folder (writes OUT/ID/).")] = DEFAULT_OUT,
-) -> None:
-    """Run every registered experiment; the exit status is 1 when any invariant fails or
-    any figure cannot be written."""
-    console = Console()
-    ids = experiments.ids()
-    columns = (SpinnerColumn(), "{task.description}", BarColumn(), MofNCompleteColumn())
+def _duration(seconds: float) -> str:
+    """An expected duration: "40 s" below 90 s, else whole minutes."""
+    return f"{seconds:.0f} s" if seconds < 90 else f"{seconds / 60:.0f} min"
+
+
+def _announce(console: Console, ids: list[str], finished: dict, size: str, out: Path) -> None:
+    """Say what will run, at which size, what is reused and how long it should take."""
+    to_run = [i for i in ids if i not in finished]
+    reused = f"; {len(finished)} finished run(s) to reuse" if finished else ""
+    console.print(
+        f"reproducing {len(ids)} experiment(s) at size {size} into {escape(str(out))}{reused}"
+    )
+    if size == "full":
+        chosen = {i: experiments.get(i) for i in to_run}
+        larger = [i for i, e in chosen.items() if e.work("full") > e.work("default")]
+        console.print(f"at a larger size than the default: {escape(', '.join(larger) or 'none')}")
+    if not to_run:
+        console.print("nothing to run: every experiment is reused (--rerun runs them again)")
+        return
+    console.print(escape(_expectation(to_run, size)))
+
+
+def _expectation(ids: list[str], size: str) -> str:
+    """How long running `ids` at `size` should take (`expected_run_seconds`), or why
+    that is unknown."""
+    try:
+        seconds, missing = expected_run_seconds(ids, size)
+    except (OSError, ValueError) as error:  # an estimate is advice: never stop the run for it
+        return f"expected time unknown ({error})"
+    unknown = f"no reference time for {', '.join(missing)}"
+    if len(missing) == len(ids):
+        return f"expected time unknown ({unknown})"
+    return f"expected about {_duration(seconds)}" + (f" ({unknown})" if missing else "")
+
+
+def _command(size: str, only: list[str] | None, out: Path, rerun: bool) -> str:
+    """The command line of a reproduce run (for the report)."""
+    words = ["reachkit", "reproduce", *([f"--{size}"] if size != "default" else [])]
+    words += [w for pattern in only or () for w in ("--only", pattern)]
+    return shlex.join([*words, "--out", str(out), *(["--rerun"] if rerun else [])])
+
+
+def _run_all(
+    ids: list[str],
+    finished: dict[str, ExperimentOutcome],
+    out: Path,
+    size: str,
+    console: Console,
+    on_outcome,
+) -> list[ExperimentOutcome]:
+    """Run (or reuse from `finished`) each experiment in order under a progress display:
+    a line per running experiment (spinner, id, elapsed) and an overall bar, transient;
+    after each, one compact line that stays, and ``on_outcome(outcomes so far)``."""
+    columns = (SpinnerColumn(), "{task.description}", BarColumn(), "{task.fields[count]}")
+    width = max(map(len, ids), default=0)
     outcomes = []
     with Progress(
-        *columns, TimeElapsedColumn(), console=console, disable=not console.is_terminal
+        *columns,
+        TimeElapsedColumn(),
+        console=console,
+        transient=True,
+        disable=not console.is_terminal,
     ) as progress:
-        task = progress.add_task("experiments", total=len(ids))
+        overall = progress.add_task("reproduce", total=len(ids), count=f"0/{len(ids)}")
         for experiment_id in ids:
-            progress.update(task, description=escape(experiment_id))
-            outcomes.append(run_experiment(experiment_id, out, quick=quick, console=console))
-            progress.advance(task)
+            outcome = finished.get(experiment_id)
+            if outcome is None:
+                task = progress.add_task(escape(experiment_id), total=None, count="")
+                outcome = run_experiment(experiment_id, out, size)
+                progress.remove_task(task)
+            outcomes.append(outcome)
+            progress.console.print(
+                compact_line(outcome, width), no_wrap=True, overflow="ellipsis", highlight=False
+            )
+            on_outcome(outcomes)
+            progress.update(overall, advance=1, count=f"{len(outcomes)}/{len(ids)}")
+    return outcomes
+
+
+def _print_summary(console: Console, outcomes: list, files, seconds: float) -> None:
+    """The summary table, what was reused, the report's paths and what failed."""
     console.print(summary_table(outcomes))
+    reused = sum(o.reused for o in outcomes)
+    if reused:
+        console.print(
+            f"reused {reused} of {len(outcomes)} finished run(s) (same size, parameters and "
+            "source; --rerun runs them again)"
+        )
+    for label, path in (("report", files.html), ("markdown", files.markdown)):
+        console.print(f"{label}: {escape(str(path))}")
+    console.print(f"summary: {escape(str(files.summary))}")
     failed = {
-        "invariants": [o.id for o in outcomes if o.failed_invariants],
-        "figures": [o.id for o in outcomes if o.plot_error],
+        "invariants FAILED in": [o.id for o in outcomes if o.failed_invariants],
+        "figures FAILED in": [o.id for o in outcomes if o.plot_error],
+        f"raised (traceback in OUT/ID/{ERROR_FILE}) in": [o.id for o in outcomes if o.error],
     }
     for what, ids_failed in failed.items():
         if ids_failed:
-            console.print(f"[bold red]{what} FAILED in: {escape(', '.join(ids_failed))}[/]")
+            console.print(f"[bold red]{escape(what)}: {escape(', '.join(ids_failed))}[/]")
+    console.print(f"wall time {format_seconds(seconds)}")
+    if all(o.passed for o in outcomes):
+        console.print("[green]all invariants passed[/]")
+
+
+@app.command()
+def reproduce(
+    quick: Annotated[bool, typer.Option("--quick", help=QUICK_HELP)] = False,
+    full: Annotated[
+        bool, typer.Option("--full", help=f"{FULL_HELP} Prints the expected time first.")
+    ] = False,
+    only: Annotated[
+        list[str] | None,
+        typer.Option(
+            metavar="PATTERN",
+            help="Only the experiments whose id matches this glob (repeatable, or "
+            "comma-separated), e.g. 'nf-fig*'.",
+        ),
+    ] = None,
+    out: Annotated[
+        Path, typer.Option(help="Output folder (OUT/ID/ and OUT/report.html).")
+    ] = DEFAULT_OUT,
+    rerun: Annotated[
+        bool, typer.Option("--rerun", help="Run again the experiments already finished.")
+    ] = False,
+) -> None:
+    """Run every registered experiment, grouped by seed, and write OUT/report.html,
+    OUT/report.md and OUT/summary.json; a finished run of the same size, parameters
+    and source is reused (an interrupted run resumes). The exit status is 1 when any
+    invariant fails, any figure cannot be written or any experiment raises."""
+    size = _size(quick, full)
+    try:
+        ids = select_ids(only)
+    except ValueError as error:
+        _fail(str(error))
+    console = Console()
+    started = datetime.now(UTC)
+    begin = time.perf_counter()
+    finished = {} if rerun else {i: load_outcome(i, out, size) for i in ids}
+    finished = {i: outcome for i, outcome in finished.items() if outcome is not None}
+    _announce(console, ids, finished, size, out)
+    record = {
+        "size": size,
+        "only": ",".join(only) if only else None,
+        "command": _command(size, only, out, rerun),
+        "started_utc": started.isoformat(),
+        **environment(),
+    }
+
+    def write(outcomes: list[ExperimentOutcome]):
+        seconds = time.perf_counter() - begin
+        return write_report(outcomes, out, {**record, "wall_seconds": seconds})
+
+    try:
+        outcomes = _run_all(ids, finished, out, size, console, write)
+    except KeyboardInterrupt:
+        console.print(
+            f"[bold yellow]interrupted[/]: {escape(str(out / 'report.html'))} covers the "
+            "experiments that finished; the same command resumes"
+        )
+        raise typer.Exit(130) from None
+    files = write(outcomes)
+    _print_summary(console, outcomes, files, time.perf_counter() - begin)
     if not all(o.passed for o in outcomes):
         raise typer.Exit(1)
-    console.print("[green]all invariants passed[/]")
+
+
+@app.command()
+def show(
+    experiment_id: Annotated[str, typer.Argument(metavar="ID", help="See `reachkit list`.")],
+    out: Annotated[Path, typer.Option(help="The folder of the run (reads OUT/ID/).")] = DEFAULT_OUT,
+) -> None:
+    """Print the full tables and check tables of a finished run of one experiment."""
+    _known(experiment_id)
+    outcome = read_outcome(experiment_id, out)
+    folder = out / experiment_id
+    if outcome is None:
+        error_file = folder / ERROR_FILE
+        if error_file.is_file():
+            Console(stderr=True).print(escape(error_file.read_text()), highlight=False)
+            _fail(f"the last run of {experiment_id} in {folder} raised (traceback above)")
+        _fail(
+            f"no finished run of {experiment_id} in {folder}: run `reachkit run "
+            f"{experiment_id} --out {out}` or `reachkit reproduce --out {out}` first"
+        )
+    experiment = experiments.get(experiment_id)
+    print_outcome(experiment, outcome, read_arrays(outcome.folder), Console())
 
 
 @app.command()

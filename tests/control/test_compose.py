@@ -64,7 +64,10 @@ CASCADE = Cascade(MinimumJerkReference(ARM), ComputedTorqueTracker(ARM, kp=300.0
 DIRECT = ComputedTorque(ARM, kp=300.0, kd=35.0)
 
 
-@pytest.mark.parametrize("space", ["output", "joint"])
+@pytest.mark.parametrize(
+    "space",
+    [pytest.param("output", marks=pytest.mark.slow), "joint"],  # output: 13 s
+)
 def test_minimum_jerk_into_computed_torque_is_computed_torque(space, close):
     task = TASKS[space]
     controllers = {"cascade": CASCADE}

@@ -73,13 +73,18 @@ class Check:
     ">="), the allowed |measured - expected| ("=="), or the pair (low, high)
     ("in range"). expected: the value that "==" compares with; None for the
     other comparisons. note: for seed checks, why ours differs when it does; any
-    remark otherwise (a readable account of what was measured).
+    remark otherwise (a readable account of what was measured). erratum: for a
+    seed check that shows an error of the seed (a printed table, an equation, a
+    caption), what the seed prints and what is right, in one sentence (the note
+    then gives the derivation); empty otherwise. The report lists these checks as
+    the seed's errata.
 
     `passed` is computed from measured, comparison, tolerance and expected; a
     NaN measurement never passes. Raises TypeError for a measured value, bound
     or expected value that is not a real number, ValueError for an unknown kind
     or comparison, a NaN bound, a negative "==" tolerance, a range with
-    low > high, or an expected value given without "==" (or missing with it).
+    low > high, an expected value given without "==" (or missing with it), or an
+    erratum on an invariant.
     """
 
     name: str
@@ -90,6 +95,7 @@ class Check:
     tolerance: float | tuple[float, float]
     expected: float | None = None
     note: str = ""
+    erratum: str = ""
     passed: bool = field(init=False)
 
     def __post_init__(self):
@@ -98,6 +104,14 @@ class Check:
         if self.comparison not in COMPARISONS:
             raise ValueError(
                 f"check comparison must be one of {COMPARISONS}, got {self.comparison!r}"
+            )
+        for name in ("name", "claim", "note", "erratum"):
+            if not isinstance(getattr(self, name), str):
+                raise TypeError(f"a check's {name} must be text, got {getattr(self, name)!r}")
+        if self.erratum and self.kind != "seed":
+            raise ValueError(
+                f"only a seed check can show an erratum of the seed; {self.name!r} is an "
+                f"{self.kind}"
             )
         set_field = object.__setattr__
         set_field(self, "measured", _number(self.measured, "measured value"))
@@ -172,13 +186,15 @@ def seed(
     *,
     expected: float | None = None,
     note: str = "",
+    erratum: str = "",
 ) -> Check:
     """The seed's claim (`claim`, e.g. its printed value) beside our measurement.
 
     The comparison decides whether we reproduce it; `note` says why we do not
-    when we do not. Arguments as `invariant`.
+    when we do not. `erratum`: when the claim is an error of the seed, what the seed
+    prints and what is right (see `Check`). Other arguments as `invariant`.
     """
-    return Check(name, "seed", claim, measured, comparison, tolerance, expected, note)
+    return Check(name, "seed", claim, measured, comparison, tolerance, expected, note, erratum)
 
 
 def count_check(kind: str, name: str, claim: str, flags, *, note: str = "") -> Check:
@@ -191,30 +207,71 @@ def count_check(kind: str, name: str, claim: str, flags, *, note: str = "") -> C
     return Check(name, kind, claim, int(flags.sum()), "==", 0, flags.size, note)
 
 
+#: The sizes of a run: "quick" (a CI-sized smoke run), "default" (minutes on a
+#: laptop) and "full" (the seeds' own sizes where they state one, else a larger
+#: sample where a statistic gains resolution from it, else the default's).
+SIZES = ("quick", "default", "full")
+
+
+def by_size(size: str, *, quick, default, full):
+    """The one of `quick`, `default` and `full` that a run of `size` uses (e.g. an
+    experiment's sample counts). Raises ValueError for a size not in `SIZES`."""
+    if size not in SIZES:
+        raise ValueError(f"size must be one of {SIZES}, got {size!r}")
+    return {"quick": quick, "default": default, "full": full}[size]
+
+
 @dataclass(frozen=True)
 class ExperimentConfig:
     """How to run an experiment.
 
-    quick: a CI-sized run (fewer trajectories or steps) instead of the default.
+    size: one of `SIZES`. An experiment whose seed states no size of its own and
+        whose statistics gain nothing from a larger sample runs "full" as "default".
     out: the experiment's own output folder (``OUT/ID``); a long run keeps its
-        resumable chunks below it (see `run_chunks`).
+        resumable chunks below it (`chunks`, see `run_chunks`).
+
+    Raises ValueError for an unknown size.
     """
 
-    quick: bool = False
+    size: str = "default"
     out: Path = Path("results")
+
+    def __post_init__(self):
+        if self.size not in SIZES:
+            raise ValueError(f"an experiment's size must be one of {SIZES}, got {self.size!r}")
+
+    @property
+    def quick(self) -> bool:
+        """True for the CI-sized run."""
+        return self.size == "quick"
+
+    @property
+    def full(self) -> bool:
+        """True for the seeds' sizes."""
+        return self.size == "full"
+
+    @property
+    def chunks(self) -> Path | None:
+        """The folder of a resumable run's chunks (``out/chunks``) for the full size, None
+        for the others (they compute in memory): the `folder` of `run_chunks`."""
+        return self.out / "chunks" if self.full else None
 
 
 class Experiment(abc.ABC):
     """One figure or table of a seed: run it, check it, plot it.
 
-    Subclasses set the class attributes `id` (e.g. "demo-nf-circle"), `title`
-    and `seed` (which seed and figure, or "none" for a demonstration), and are
-    usually frozen dataclasses whose fields are the experiment's parameters.
+    Subclasses set the class attributes `id` (e.g. "demo-nf-circle"), `title`,
+    `seed` (which seed and figure, or "none" for a demonstration) and
+    `description` (what the experiment shows, in two or three sentences that cite
+    the seed's section, equation and figure numbers: the report prints it above the
+    figures), and are usually frozen dataclasses whose fields are the experiment's
+    parameters.
     """
 
     id: ClassVar[str]
     title: ClassVar[str]
     seed: ClassVar[str]
+    description: ClassVar[str]
 
     @abc.abstractmethod
     def run(self, config: ExperimentConfig) -> Result:
@@ -232,6 +289,14 @@ class Experiment(abc.ABC):
         """Named tables of a result to print beside the checks (none by default)."""
         return {}
 
+    def work(self, size: str) -> float:
+        """The experiment's amount of work at `size` (one of `SIZES`) in any unit that
+        is proportional to its run time, e.g. trajectories times steps; a reference
+        time of one size, scaled by the ratio of works, estimates another's (the
+        up-front estimate of a full run). Every size does the same work by default.
+        """
+        return 1.0
+
 
 _REGISTRY: dict[str, Experiment] = {}
 
@@ -239,15 +304,36 @@ _REGISTRY: dict[str, Experiment] = {}
 def register(experiment: Experiment) -> Experiment:
     """Register an experiment under its id and return it.
 
-    Raises ValueError if another experiment already has that id.
+    Raises TypeError for what is not an Experiment, ValueError for an id, title, seed
+    or description that is not a non-empty string, or an id another experiment has.
     """
     if not isinstance(experiment, Experiment):
         raise TypeError(f"register needs an Experiment, got {type(experiment).__name__}")
+    for attribute in ("id", "title", "seed", "description"):
+        value = getattr(experiment, attribute, None)
+        if not (isinstance(value, str) and value.strip()):
+            raise ValueError(
+                f"{type(experiment).__name__} must set the class attribute {attribute!r} "
+                f"to a non-empty string, got {value!r}"
+            )
     known = _REGISTRY.get(experiment.id)
     if known is not None and known is not experiment:
         raise ValueError(f"an experiment with id {experiment.id!r} is already registered")
     _REGISTRY[experiment.id] = experiment
     return experiment
+
+
+#: The group of an experiment defined outside reachkit's seed sub-packages.
+OTHER_GROUP = "other"
+
+
+def group(experiment: Experiment) -> str:
+    """The seed sub-package that defines `experiment` ("demo", "nori_frezza", ...), or
+    `OTHER_GROUP` for an experiment defined elsewhere (e.g. a user's or a test's)."""
+    parts = type(experiment).__module__.split(".")
+    if len(parts) >= 4 and parts[:2] == ["reachkit", "experiments"]:
+        return parts[2]
+    return OTHER_GROUP
 
 
 def ids() -> list[str]:

@@ -117,7 +117,7 @@ def _compute_chunk(fn: ChunkFunction, chunk: Any, length: int) -> dict[str, np.n
 def run_chunks(
     items: Items,
     fn: ChunkFunction,
-    folder: Path,
+    folder: Path | None,
     chunk_size: int,
     *,
     config: Mapping | None = None,
@@ -133,7 +133,9 @@ def run_chunks(
     fn: maps a chunk (a slice of `items`: an array, or a dict of arrays) to a
         mapping of arrays that lead with the chunk's length. It must be
         deterministic for a resumed run to equal an uninterrupted one.
-    folder: where the chunks (``chunk_00000.npz``, ...) and ``manifest.json`` go.
+    folder: where the chunks (``chunk_00000.npz``, ...) and ``manifest.json`` go;
+        None computes every chunk in memory and writes nothing (the same numbers,
+        e.g. for the short runs of an experiment whose long run is resumable).
     chunk_size: items per chunk (the last chunk may be shorter).
 
     Other arguments
@@ -150,21 +152,23 @@ def run_chunks(
     if not (isinstance(chunk_size, int) and chunk_size >= 1):
         raise ValueError(f"chunk_size must be a positive integer, got {chunk_size!r}")
     arrays = _as_arrays(items)
-    folder = Path(folder)
-    _prepare(folder, _manifest(config, chunk_size, arrays), restart)
+    if folder is not None:
+        folder = Path(folder)
+        _prepare(folder, _manifest(config, chunk_size, arrays), restart)
     n_items = len(next(iter(arrays.values())))
     starts = range(0, n_items, chunk_size)
     results = []
     for index, start in enumerate(starts):
-        path = chunk_path(folder, index)
-        if path.exists():
+        path = None if folder is None else chunk_path(folder, index)
+        if path is not None and path.exists():
             with np.load(path) as stored:
                 results.append(dict(stored))
         else:
             part = {k: v[start : start + chunk_size] for k, v in arrays.items()}
             chunk = part if isinstance(items, Mapping) else part["items"]
             results.append(_compute_chunk(fn, chunk, len(next(iter(part.values())))))
-            _save_atomically(path, results[-1])
+            if path is not None:
+                _save_atomically(path, results[-1])
         if on_chunk is not None:
             on_chunk(index + 1, len(starts))
     return {k: np.concatenate([r[k] for r in results]) for k in results[0]} if results else {}

@@ -31,6 +31,7 @@ FIELDS = (
     "expected",
     "passed",
     "note",
+    "erratum",
 )
 #: The keys that construct a Check (`passed` is computed from them).
 _INPUTS = tuple(field for field in FIELDS if field != "passed")

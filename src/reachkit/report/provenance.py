@@ -1,28 +1,34 @@
 """Provenance of an experiment's run: what produced ``OUT/ID/`` and under which options.
 
-``provenance.json`` sits beside ``checks.json``: the reachkit version and the git
-commit of its source tree (with whether that tree had uncommitted changes), the
-Python, JAX and NumPy versions, the platform, the run's options (quick or not,
-the experiment's parameters) and when it started and how long it took.
+``provenance.json`` sits beside ``checks.json``: the reachkit version, the git
+commit of its source tree (with whether that tree had uncommitted changes) and a
+digest of the package's source files, the Python, JAX and NumPy versions, the
+platform, the run's options (its size and the experiment's parameters), when it
+started and finished and how long it took, the figures it wrote (or the exception
+that plotting raised), the traceback summary when the experiment raised, and
+whether the run is complete. It is written last, so a folder whose provenance says
+"complete" holds a finished run.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
+import hashlib
 import json
 import math
 import os
 import platform
 import subprocess
-from collections.abc import Mapping
-from datetime import UTC, datetime
+from collections.abc import Mapping, Sequence
+from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
 import jax
 import numpy as np
 
 from .. import __version__
-from ..experiments.base import Experiment
+from ..experiments.base import SIZES, Experiment
 
 #: The file an experiment's provenance is written to, in its folder.
 PROVENANCE_FILE = "provenance.json"
@@ -85,18 +91,47 @@ def parameters(experiment: Experiment) -> dict:
     return {f.name: json_ready(getattr(experiment, f.name)) for f in dataclasses.fields(experiment)}
 
 
-def provenance(experiment: Experiment, *, quick: bool, started: datetime, seconds: float) -> dict:
-    """The provenance record of one run of `experiment`.
+@functools.cache
+def source_digest(folder: Path = _PACKAGE_DIR) -> str:
+    """SHA-256 of the Python source below `folder` (reachkit's package by default): every
+    ``*.py`` file's path relative to `folder` and its bytes, in sorted order.
 
-    started: when the run began (timezone-aware, written in UTC ISO 8601);
-    seconds: its wall-clock time [s].
+    It tells apart two runs of the same commit from work trees with different
+    uncommitted changes, and two installed copies of the same version with different
+    source. Computed once per process, on first use: files edited while a process
+    runs do not change its digest (nor the code it has imported).
     """
-    if started.tzinfo is None:
-        raise ValueError("started must be a timezone-aware datetime (e.g. datetime.now(UTC))")
+    digest = hashlib.sha256()
+    for path in sorted(folder.rglob("*.py")):
+        digest.update(f"{path.relative_to(folder).as_posix()}\0".encode())
+        digest.update(path.read_bytes())
+        digest.update(b"\0")
+    return digest.hexdigest()
+
+
+#: The provenance fields that describe the machine and the software of a run (the keys
+#: of `environment`): the same for every experiment of one run, and for every timing of
+#: one reference (`reachkit.report.timings`).
+ENVIRONMENT_FIELDS = (
+    "reachkit",
+    "git",
+    "source_sha256",
+    "python",
+    "jax",
+    "jax_backend",
+    "numpy",
+    "platform",
+)
+
+
+def environment() -> dict:
+    """What produced a run, the same for every experiment of one process: the reachkit
+    version, the git state (`git_state`), the source digest (`source_digest`), the
+    Python, JAX and NumPy versions, JAX's default backend and the platform."""
     return {
-        "experiment": experiment.id,
         "reachkit": __version__,
         "git": git_state(),
+        "source_sha256": source_digest(),
         "python": platform.python_version(),
         "jax": jax.__version__,
         "jax_backend": jax.default_backend(),
@@ -106,9 +141,48 @@ def provenance(experiment: Experiment, *, quick: bool, started: datetime, second
             "machine": platform.machine(),
             "processors": os.cpu_count(),
         },
-        "options": {"quick": quick, "parameters": parameters(experiment)},
-        "started_utc": started.astimezone(UTC).isoformat(),
+    }
+
+
+def provenance(
+    experiment: Experiment,
+    *,
+    size: str,
+    started: datetime,
+    seconds: float,
+    figures: Sequence[str] = (),
+    plot_error: str | None = None,
+    error: str | None = None,
+) -> dict:
+    """The provenance record of one run of `experiment`: "experiment", the `environment`
+    fields, "options" ({"size", "parameters"}), "started_utc" and "finished_utc"
+    (ISO 8601), "wall_seconds", "figures", "plot_error", "error" and "complete".
+
+    size: the run's size (one of `SIZES`). started: when the run began
+    (timezone-aware, written in UTC); seconds: its wall-clock time [s], run, checks
+    and figures. figures: the figures' paths relative to the experiment's folder.
+    plot_error: the exception that plotting raised ("Type: message"), None when the
+    figures were written. error: the traceback summary when the experiment's run or
+    checks raised; then the run is not complete ("complete": false).
+
+    Raises ValueError for an unknown size or a naive `started`.
+    """
+    if size not in SIZES:
+        raise ValueError(f"size must be one of {SIZES}, got {size!r}")
+    if started.tzinfo is None:
+        raise ValueError("started must be a timezone-aware datetime (e.g. datetime.now(UTC))")
+    started = started.astimezone(UTC)
+    return {
+        "experiment": experiment.id,
+        **environment(),
+        "options": {"size": size, "parameters": parameters(experiment)},
+        "started_utc": started.isoformat(),
+        "finished_utc": (started + timedelta(seconds=seconds)).isoformat(),
         "wall_seconds": seconds,
+        "figures": list(figures),
+        "plot_error": plot_error,
+        "error": error,
+        "complete": error is None,
     }
 
 

@@ -296,6 +296,7 @@ def _null_speed(chain, q, qd):
     return jnp.linalg.norm(qd - jnp.einsum("tij,tjk,tk->ti", pinv, jac, qd), axis=-1)
 
 
+@pytest.mark.slow  # 13 s, among the slowest of the default run
 def test_redundant_planar_null_space_motion_stays_bounded():
     """Note 10 on planar_family(3): the null-space velocity is damped to zero
     (null_damping), or the secondary task y_hat = q1 + q2 + q3 - 1.6 is driven

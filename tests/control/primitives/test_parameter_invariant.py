@@ -114,6 +114,7 @@ X0 = jnp.array([0.3, 1.2, 0.0, 0.0])
 XF = jnp.array([1.0, 0.6, 0.0, 0.0])
 
 
+@pytest.mark.slow  # 14 s; the same claim gates `reachkit reproduce` (nf-growth's checks)
 def test_grown_arms_follow_their_own_primitives_and_the_same_joint_trajectory(family):
     # Note 8: only mu is recomputed, and each grown arm is driven exactly as by the
     # primitives synthesized for it (section 5.1), along the reference trajectory.

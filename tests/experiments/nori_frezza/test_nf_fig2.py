@@ -59,7 +59,7 @@ def test_endpoint_check_fails_when_the_controller_model_is_wrong(tmp_path):
     scaled = (0.8 * arm.masses, 0.8 * arm.inertias)
     wrong = eqx.tree_at(lambda c: (c.masses, c.inertias), arm, scaled)
     experiment = NFFig2(controller_model=wrong)
-    result = experiment.run(ExperimentConfig(quick=True, out=tmp_path))
+    result = experiment.run(ExperimentConfig(size="quick", out=tmp_path))
     checks = {c.name: c for c in experiment.checks(result)}
     for family in ("minimum energy", "minimum jerk"):
         endpoint = checks[f"{family}: endpoint error [mm]"]

@@ -124,4 +124,4 @@ def test_the_grid_size_is_validated():
     # The inverse kinematics and the primitive sets are tested with the library
     # (tests/plants/test_inverse_kinematics.py, tests/control/primitives/).
     with pytest.raises(ValueError, match="n_grid must be odd"):
-        NFFig3(n_grid=4).run(ExperimentConfig(quick=False))
+        NFFig3(n_grid=4).run(ExperimentConfig(size="default"))

@@ -47,7 +47,7 @@ def test_arrays_hold_the_points_and_the_monte_carlo(outcome):
 
 def test_monte_carlo_check_fails_with_a_wrong_prediction_scale(tmp_path):
     experiment = NFFig4Table5(prediction_scale=1.5)  # Sigma_Delta scaled by 1.5 in eq. 38
-    result = experiment.run(ExperimentConfig(quick=True, out=tmp_path))
+    result = experiment.run(ExperimentConfig(size="quick", out=tmp_path))
     checks = {c.name: c for c in experiment.checks(result)}
     mc = checks["eq. 38 by Monte Carlo [standard errors]"]
     assert not mc.passed and mc.measured > 20

@@ -8,7 +8,8 @@ import json
 import numpy as np
 
 import reachkit.experiments.nori_frezza.nf_growth  # noqa: F401  (registers nf-growth)
-from reachkit.experiments.nori_frezza.nf_growth import growth_path
+from reachkit.experiments.nori_frezza import nf_growth
+from reachkit.experiments.nori_frezza.nf_growth import NFGrowth, growth_path
 
 ID = "nf-growth"
 CHECK_NAMES = {
@@ -56,3 +57,12 @@ def test_the_reference_combinators_drive_small_arms_off_the_trajectory(arrays):
     deviation = np.abs(arrays["unadapted/states"] - arrays["adapted/states"]).max(axis=(1, 2, 3))
     ones = np.all(arrays["members"] == 1.0, axis=1)
     assert np.all(deviation[~ones] > 0.01)
+
+
+def test_a_full_run_is_resumable_and_equals_the_in_memory_run(
+    arrays, full_run_resumes, monkeypatch
+):
+    # The quick run's members (3 path stages, the first 2 random members) as a full run,
+    # one member per chunk: chunked on disk, it must equal the quick run in memory.
+    monkeypatch.setattr(nf_growth, "MEMBER_CHUNK", 1)
+    full_run_resumes(NFGrowth(stages=3, full_random_members=2), arrays, n_chunks=5)

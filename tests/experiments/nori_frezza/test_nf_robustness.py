@@ -73,6 +73,13 @@ def test_experiment_refuses_bad_parameters(kwargs, message):
         NFRobustness(**kwargs)
 
 
+#: The quick run of nf-robustness compiles 3 variants x 2 rollouts (over a minute on 2
+#: cores, the largest item of the default test run): the tests of its result are in the
+#: slow set. Its library parts (eq. (27) error dynamics, the terminal gain, the pulse)
+#: have their own fast tests, and `reachkit reproduce` runs it with its checks gating.
+SLOW_RUN = pytest.mark.slow
+
+
 def test_the_pulse_lies_on_the_step_grid_around_T_over_3():
     experiment = NFRobustness()
     pulse = experiment.pulse()
@@ -86,6 +93,7 @@ def test_the_pulse_lies_on_the_step_grid_around_T_over_3():
 # ------------------------------------------------------------ the experiment
 
 
+@SLOW_RUN
 def test_invariants_pass_and_checks_json_has_the_documented_names_and_kinds(outcome):
     assert outcome.passed, outcome.failed_invariants
     records = json.loads((outcome.folder / "checks.json").read_text())
@@ -95,6 +103,7 @@ def test_invariants_pass_and_checks_json_has_the_documented_names_and_kinds(outc
     assert outcome.figures[0].stat().st_size > 50_000
 
 
+@SLOW_RUN
 def test_endpoint_errors_are_the_distances_to_the_targets(arrays):
     for variant in VARIANTS:
         for condition in CONDITIONS:
@@ -106,6 +115,7 @@ def test_endpoint_errors_are_the_distances_to_the_targets(arrays):
             )
 
 
+@SLOW_RUN
 def test_mismatch_deviation_follows_the_error_dynamics_with_the_mismatch_disturbance(arrays, arm):
     # Independent of the pulse check: d_k = (1 - 1/s) J M^-1 u_k from the mismatch run's
     # own states and torques drives eq. (27); its eta(T) must be the simulated deviation
@@ -140,9 +150,18 @@ def test_mismatch_deviation_follows_the_error_dynamics_with_the_mismatch_disturb
     assert ratio.min() > 100
 
 
+@SLOW_RUN
 def test_table_lists_every_condition_for_every_variant(outcome, arrays):
     table = NFRobustness().tables(arrays)["endpoint error at T"]
     assert len(table["variant"]) == len(VARIANTS)
     assert len(table) == 1 + 2 * len(CONDITIONS)
     for column in table.values():
         assert len(column) == len(VARIANTS)
+
+
+@pytest.mark.slow  # tens of seconds; the chunking itself is nf-growth's fast test
+def test_a_full_run_is_resumable_and_equals_the_in_memory_run(arrays, full_run_resumes):
+    # The quick run's 4 targets and 4 noise keys as a full run, one variant per chunk:
+    # chunked on disk, it must equal the quick run in memory.
+    experiment = NFRobustness(n_targets=4, full_keys=4)
+    full_run_resumes(experiment, arrays, n_chunks=len(VARIANTS))

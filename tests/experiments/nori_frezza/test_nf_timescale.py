@@ -107,7 +107,7 @@ def test_wrong_model_misses_the_target_but_stays_time_scaled(tmp_path):
         lambda c: (c.masses, c.inertias), arm, (0.8 * arm.masses, 0.8 * arm.inertias)
     )
     experiment = NFTimescale(controller_model=wrong)
-    result = experiment.run(ExperimentConfig(quick=True, out=tmp_path))
+    result = experiment.run(ExperimentConfig(size="quick", out=tmp_path))
     checks = {c.name: c for c in experiment.checks(result)}
     assert not checks["minimum jerk: joint error at T/alpha [rad]"].passed
     assert checks["minimum jerk: normalized-time trajectories coincide [rad]"].passed

@@ -138,10 +138,13 @@ Section 8: the simulated human arm
 - Fig. 1 and Table 1, the 2-link planar arm: `reachkit.plants.models.nori_frezza_arm`.
 - Table 2, M(q) and C(q, qd): `reachkit.plants.chain.Chain.mass_matrix`,
   `reachkit.plants.chain.Chain.coriolis_matrix` (the printed coefficients are half those
-  of Table 1: see `reachkit.plants.models.nori_frezza_arm`).
+  of Table 1: see `reachkit.plants.models.nori_frezza_arm`); the printed tables beside
+  their derivation, with the seed's errata as seed checks (Tables 2-5, eqs. (42), (59),
+  Appendix D's prose): the experiment `reachkit.experiments.nori_frezza.nf_tables.NFTables`.
 - Table 3, h, J, alpha, beta: `reachkit.plants.chain.Chain.fk`,
   `reachkit.plants.chain.Chain.output_jacobian`,
-  `reachkit.control.baselines.feedback_linearization.io_linearization`.
+  `reachkit.control.baselines.feedback_linearization.io_linearization` (the printed beta
+  is wrong: `reachkit.experiments.nori_frezza.nf_tables.NFTables`).
 - Table 4 and eq. (40), three minimum-jerk primitives and the gain G:
   `reachkit.control.primitives.primitive_set.table4_primitives`,
   `reachkit.control.primitives.primitive_set.TABLE4_CONVERGENCE_POINTS`,
@@ -178,7 +181,8 @@ Appendices
   symbol of its own (a counterexample); its controls are H2(t) b^k of
   `reachkit.control.optimal.lq.AbstractFixedFinalState.gains`, and
   tests/control/primitives/test_appendices.py checks it.
-- Appendix C, eqs. (52)-(61): the proof of Prop. 3 (above).
+- Appendix C, eqs. (52)-(61): the proof of Prop. 3 (above); eq. (59)'s e^{AT} for e^{At}
+  is a seed check of `reachkit.experiments.nori_frezza.nf_tables.NFTables`.
 - Appendix D, eqs. (62)-(63) and the combinator matrix equation:
   `reachkit.control.primitives.time_scaling.TimeScaledPrimitives`, eq. (62)
   `reachkit.control.primitives.time_scaling.TimeScaledPrimitives.scaled_direct`, eq. (63)
@@ -187,7 +191,10 @@ Appendices
   solution `reachkit.control.primitives.time_scaling.time_scaled_combinators`, the
   seed's choice `reachkit.control.primitives.time_scaling.seed_time_scales`,
   `reachkit.control.primitives.time_scaling.seed_convergence_points`, the extra
-  primitive `reachkit.control.primitives.time_scaling.TimeScaledPrimitives.chain_primitives`.
+  primitive `reachkit.control.primitives.time_scaling.TimeScaledPrimitives.chain_primitives`;
+  the states (62) drives z0 to,
+  `reachkit.control.primitives.time_scaling.TimeScaledPrimitives.scaled_nominal`, against
+  the typos of the prose around (62): `reachkit.experiments.nori_frezza.nf_tables.NFTables`.
 - Appendix E, eqs. (64)-(65), dynamics linear in the parameters: the regressor
   `reachkit.plants.chain.Chain.regressor`, the coordinates theta
   `reachkit.control.primitives.parameter_invariant.dynamics_coordinates`, the vertices

@@ -59,6 +59,13 @@ class DemoReach(Experiment):
     id: ClassVar[str] = "demo-nf-circle"
     title: ClassVar[str] = "Nori-Frezza arm: computed-torque reaches to 8 targets on a 10 cm circle"
     seed: ClassVar[str] = "none (pipeline demonstration on the arm of Nori-Frezza Table 1)"
+    description: ClassVar[str] = (
+        "Not a figure of a seed: the arm of Nori-Frezza Table 1 reaches 8 targets on a 10 "
+        "cm circle under computed torque with minimum-jerk references. It exercises the "
+        "whole pipeline (plant, controller, batched simulation, analysis, checks, "
+        "figures) and checks that every reach ends on target with a single-peaked speed "
+        "profile."
+    )
 
     q0: tuple[float, float] = (np.pi / 4, np.pi / 2)
     radius: float = 0.10
@@ -70,8 +77,10 @@ class DemoReach(Experiment):
     controller_model: Chain | None = None
 
     def run(self, config: ExperimentConfig) -> Result:
-        """Simulate the reaches and measure them; `config.quick` changes nothing
-        (the full run takes seconds, most of them compiling)."""
+        """Simulate the reaches and measure them. Every size runs the same reaches:
+        quick because the run takes seconds, most of them compiling; full because the
+        demonstration has no seed size and its reaches are deterministic (no statistic
+        grows with more of them)."""
         arm = plants.get("nori_frezza_arm")
         model = arm if self.controller_model is None else self.controller_model
         reaches = CentreOut.circle(arm, self.q0, self.n_targets, self.radius, self.movement_time)

@@ -88,6 +88,13 @@ class NFFig2(Experiment):
         "Nori-Frezza Fig. 2: reaching with minimum-energy and minimum-jerk task primitives"
     )
     seed: ClassVar[str] = "nori-frezza-2005-motion-primitives, section 8, Fig. 2"
+    description: ClassVar[str] = (
+        "Section 8, Fig. 2: the arm of Table 1 reaches 8 targets with three hand-space "
+        "primitives of the input-output linearized arm y'' = v (Tables 3-4, eq. (41)), "
+        "once with minimum-energy and once with minimum-jerk primitives. It compares the "
+        "hand paths, the tangential speed and the joint trajectories with the straight, "
+        "bell-shaped human reaches the seed cites (Morasso 1981)."
+    )
 
     q0: tuple[float, float] = (np.pi / 4, np.pi / 2)
     radius: float = 0.12
@@ -97,7 +104,10 @@ class NFFig2(Experiment):
     controller_model: Chain | None = None
 
     def run(self, config: ExperimentConfig) -> Result:
-        """Simulate both families; `config.quick` changes nothing (seconds)."""
+        """Simulate both families. Every size runs the same reaches: quick because the
+        run takes seconds; full because the seed gives neither Morasso's targets nor a
+        number of reaches and the reaches are deterministic (no statistic grows with
+        more of them)."""
         arm = plants.get("nori_frezza_arm")
         model = arm if self.controller_model is None else self.controller_model
         reaches = CentreOut.circle(arm, self.q0, self.n_targets, self.radius, self.movement_time)

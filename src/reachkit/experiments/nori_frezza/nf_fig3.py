@@ -43,6 +43,7 @@ from ..base import (
     ExperimentConfig,
     Result,
     Table,
+    by_size,
     count_check,
     invariant,
     register,
@@ -95,12 +96,21 @@ class NFFig3(Experiment):
     square of half-width `half_width` = 0.12 m centred on y_c (y_c is a grid
     point), 0.33-0.58 m from the shoulder, q0 by `elbow_inverse_kinematics`.
     Times: `n_times` = 101 (41 with --quick) on [0, T]. Figures at t1 = T/4 and
-    t2 = 3T/4 (the seed gives no times).
+    t2 = 3T/4 (the seed gives no times). Full: the default's grid and times, because
+    the seed states neither and the field is deterministic: no statistic grows with
+    a finer grid.
     """
 
     id: ClassVar[str] = "nf-fig3"
     title: ClassVar[str] = "Nori-Frezza Fig. 3: spinal force fields of a minimum-jerk primitive"
     seed: ClassVar[str] = "nori-frezza-2005-motion-primitives, section 8, eq. (43), Fig. 3"
+    description: ClassVar[str] = (
+        "Section 8, eq. (43), Fig. 3: the isometric force at the clamped hand that one "
+        "minimum-jerk primitive of Table 4 elicits, over a grid of hand positions and "
+        "over time. It tests the seed's claims that the field has a single convergence "
+        "point and keeps its orientation while its magnitude grows (constant G, section "
+        "4.2) or grows, peaks and decreases (time-varying G, Note 7)."
+    )
 
     convergence_point: tuple[float, float] = (0.0, 0.45)
     half_width: float = 0.12
@@ -109,9 +119,20 @@ class NFFig3(Experiment):
     movement_time: float = 0.5
     snapshot_fractions: tuple[float, float] = (0.25, 0.75)
 
+    def counts(self, size: str) -> dict[str, int]:
+        """Grid points per side and sample times at `size` (one of `SIZES`)."""
+        default = {"grid": self.n_grid, "times": self.n_times}
+        return by_size(size, quick={"grid": 9, "times": 41}, default=default, full=default)
+
+    def work(self, size: str) -> float:
+        """Field evaluations: grid points times sample times."""
+        counts = self.counts(size)
+        return float(counts["grid"] ** 2 * counts["times"])
+
     def run(self, config: ExperimentConfig) -> Result:
         """Both gains' fields on the grid at every time (seconds)."""
-        n_grid, n_times = (9, 41) if config.quick else (self.n_grid, self.n_times)
+        counts = self.counts(config.size)
+        n_grid, n_times = counts["grid"], counts["times"]
         if n_grid % 2 == 0 or n_grid < 3:
             raise ValueError(f"n_grid must be odd and >= 3 (y_c on the grid), got {n_grid}")
         arm = plants.get("nori_frezza_arm")

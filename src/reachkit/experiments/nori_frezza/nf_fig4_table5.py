@@ -30,7 +30,17 @@ from ...control.primitives.convergence_points import (
     sample_targets,
     table5_points,
 )
-from ..base import Check, Experiment, ExperimentConfig, Result, Table, invariant, register, seed
+from ..base import (
+    Check,
+    Experiment,
+    ExperimentConfig,
+    Result,
+    Table,
+    by_size,
+    invariant,
+    register,
+    seed,
+)
 
 N = 2  # dimension of y_f (the planar hand position)
 MC_SIGMAS = 5.0  # MC tolerance: standard errors of the sample covariance
@@ -55,9 +65,12 @@ class NFFig4Table5(Experiment):
     section 8), z_f^k = [y_f^k, 0] compared in the plane. Optimal points: eq. (39)
     with L the upper Cholesky factor of M, Q = I (`optimal_convergence_points(2)`).
 
-    Monte Carlo of eq. (38): `n_targets` targets (100,000; 20,000 with --quick) and,
-    per target, three Gaussian errors Delta_k ~ N(0, Sigma_Delta) with `sigma_delta`
-    (the seed gives none; our choice: 1 cm and 2 cm standard deviations, correlation
+    Monte Carlo of eq. (38): `n_targets` targets (100,000; `quick_targets` = 20,000
+    with --quick; full: `full_targets` = 1,000,000, because the seed states no sample
+    size and ten times the targets shrink the Monte Carlo's standard errors by
+    sqrt(10): the check resolves a sqrt(10) times smaller error of eq. (38)) and, per
+    target, three Gaussian errors Delta_k ~ N(0, Sigma_Delta) with `sigma_delta` (the
+    seed gives none; our choice: 1 cm and 2 cm standard deviations, correlation
     0.3, in m^2). The sample E[e e^T] must match Sigma_Delta E[lambda^T lambda] (the
     closed form, scaled by `prediction_scale`, 1 for the true prediction) within
     `MC_SIGMAS` standard errors per entry. Baseline: `n_random` = 200 random
@@ -71,9 +84,17 @@ class NFFig4Table5(Experiment):
     seed: ClassVar[str] = (
         "nori-frezza-2005-motion-primitives: section 7, section 8, Fig. 4, Table 5"
     )
+    description: ClassVar[str] = (
+        "Section 7 (Prop. 9, eqs. (37)-(39)) and section 8 (Fig. 4, Table 5): where to "
+        "place the K = n + 1 convergence points so that errors in realizing them spread "
+        "least to the final state. A Monte Carlo of eq. (38) confirms the closed-form "
+        "expected error, and the regular simplex of eq. (39) is compared with random "
+        "placements and with the points Table 5 prints."
+    )
 
     n_targets: int = 100_000
     quick_targets: int = 20_000
+    full_targets: int = 1_000_000
     n_random: int = 200
     sigma_delta: tuple[tuple[float, float], tuple[float, float]] = (
         (1e-4, 0.3 * 1e-2 * 2e-2),
@@ -82,12 +103,24 @@ class NFFig4Table5(Experiment):
     prediction_scale: float = 1.0
     rng_seed: int = 0
 
+    def counts(self, size: str) -> dict[str, int]:
+        """The Monte Carlo's number of targets at `size` (one of `SIZES`)."""
+        targets = by_size(
+            size, quick=self.quick_targets, default=self.n_targets, full=self.full_targets
+        )
+        return {"targets": targets}
+
+    def work(self, size: str) -> float:
+        """The Monte Carlo's targets: its cost is linear in them (the n_random
+        placements are a fixed cost of milliseconds)."""
+        return float(self.counts(size)["targets"])
+
     def run(self, config: ExperimentConfig) -> Result:
         """Optimal points, Monte Carlo of eq. (38), random placements."""
         rng = np.random.default_rng(self.rng_seed)
         sigma = np.asarray(self.sigma_delta, dtype=float)
         optimal = optimal_convergence_points(N)
-        size = self.quick_targets if config.quick else self.n_targets
+        size = self.counts(config.size)["targets"]
         targets = sample_targets(rng, N, size)
         weights = combinators(optimal, targets)
         errors = rng.multivariate_normal(np.zeros(N), sigma, size=(size, N + 1))

@@ -10,7 +10,7 @@ combinators mu(p) recomputed, and follows the same joint trajectories (Note 8).
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import ClassVar
 
@@ -28,7 +28,18 @@ from ...control.primitives.parameter_invariant import (
 )
 from ...plants import Chain
 from ...sim import Task, simulate_batch, stack_tasks
-from ..base import Check, Experiment, ExperimentConfig, Result, Table, invariant, register, seed
+from ..base import (
+    Check,
+    Experiment,
+    ExperimentConfig,
+    Result,
+    Table,
+    by_size,
+    invariant,
+    register,
+    seed,
+)
+from ..chunks import run_chunks
 from ..reach_checks import finite_check
 
 PROP7_CLAIM = (
@@ -47,6 +58,8 @@ COUNT_CLAIM = (
 TRAJECTORY_TOLERANCE = 2e-3
 #: Eq. (32) against the section 5.1 primitives synthesized for each arm [rad].
 EQUALITY_TOLERANCE = 1e-9
+#: Members per resumable chunk of a full run (three rollout batches per member).
+MEMBER_CHUNK = 10
 
 
 def grown_arm(scales) -> Chain:
@@ -82,11 +95,24 @@ class NFGrowth(Experiment):
     three times: with its own mu(p) (adapted), with the reference arm's mu (not
     adapted: the primitives and combinators of the fully grown arm, scales 1), and
     with its own section 5.1 primitives synthesized for it (`ChainPrimitives`).
+
+    Sizes: 3 path stages and 2 random members with --quick; full: the `stages` path
+    and `full_random_members` = 100 random members (the default's 10 first), because
+    the seed gives no family of arms and the checks are maxima over the members: ten
+    times the random members sample the growth box ten times more densely. The full
+    run simulates the members in resumable chunks of `MEMBER_CHUNK` (`run_chunks`).
     """
 
     id: ClassVar[str] = "nf-growth"
     title: ClassVar[str] = "Nori-Frezza 5.3: parameter-invariant primitives for a growing arm"
     seed: ClassVar[str] = "nori-frezza-2005-motion-primitives, section 5.3, Prop. 7, Note 8"
+    description: ClassVar[str] = (
+        "Section 5.3 (Prop. 7, eq. (32)) and Note 8: the parameter-invariant primitives "
+        "are synthesized once for the vertex arms of a growth box of link lengths and "
+        "masses, and every grown arm is driven by the same primitives with only its "
+        "combinators mu recomputed. It checks that every member follows the same joint "
+        "trajectories, and that keeping the reference arm's mu does not."
+    )
 
     q0: tuple[float, float] = (0.3, 1.2)
     targets: tuple[tuple[float, float], ...] = ((1.0, 0.6), (0.0, 1.8), (-0.4, 0.9))
@@ -94,14 +120,32 @@ class NFGrowth(Experiment):
     high: float = 1.2
     stages: int = 6
     random_members: int = 10
+    full_random_members: int = 100
     movement_time: float = 0.5
     dt: float = 1e-3
     gain: tuple[float, float] = (400.0, 40.0)
 
+    def counts(self, size: str) -> dict[str, int]:
+        """Growth-path stages and random members at `size` (one of `SIZES`)."""
+        return {
+            "stages": by_size(size, quick=3, default=self.stages, full=self.stages),
+            "random_members": by_size(
+                size, quick=2, default=self.random_members, full=self.full_random_members
+            ),
+        }
+
+    def work(self, size: str) -> float:
+        """Rollout steps: members x targets x steps (three rollouts and one primitive
+        synthesis per member)."""
+        counts = self.counts(size)
+        members = counts["stages"] + counts["random_members"]
+        return float(members * len(self.targets) * round(self.movement_time / self.dt))
+
     def run(self, config: ExperimentConfig) -> Result:
-        """Synthesize the primitives once, then simulate every member (quick: 3
-        path stages and 2 random members)."""
-        stages, extra = (3, 2) if config.quick else (self.stages, self.random_members)
+        """Synthesize the primitives once, then simulate every member (in resumable
+        chunks when full)."""
+        counts = self.counts(config.size)
+        stages, extra = counts["stages"], counts["random_members"]
         rng = np.random.default_rng(0)
         members = np.vstack(
             [
@@ -130,28 +174,35 @@ class NFGrowth(Experiment):
         def rollouts(arm, controller):
             return simulate_batch(arm, controller, x0s, task, self.dt, steps)
 
-        result: dict[str, list] = {key: [] for key in RUN_KEYS}
-        for scales in members:
-            arm = grown_arm(scales)
-            adapted = primitives.for_chain(arm)
-            runs = {
-                "adapted": rollouts(arm, adapted),
-                "unadapted": rollouts(arm, reference),
-                "own": rollouts(arm, ChainPrimitives(arm, self.movement_time, feedback=feedback)),
-            }
-            result["mu"].append(np.asarray(adapted.mu))
-            result["residual"].append(_span_residual(primitives, arm))
-            for name, trajectory in runs.items():
-                result[f"{name}/states"].append(np.asarray(trajectory.states))
-                result[f"{name}/controls"].append(np.asarray(trajectory.controls))
-            result["adapted/outputs"].append(np.asarray(runs["adapted"].outputs))
-            result["finite"].append(np.all([np.asarray(t.finite).all() for t in runs.values()]))
-        out: Result = {key: np.asarray(value) for key, value in result.items()}
+        def simulate_members(chunk: np.ndarray) -> Result:
+            """The members of `chunk` (growth scales (c, 4)), each driven three ways."""
+            result: dict[str, list] = {key: [] for key in RUN_KEYS}
+            for scales in chunk:
+                arm = grown_arm(scales)
+                adapted = primitives.for_chain(arm)
+                own = ChainPrimitives(arm, self.movement_time, feedback=feedback)
+                runs = {
+                    "adapted": rollouts(arm, adapted),
+                    "unadapted": rollouts(arm, reference),
+                    "own": rollouts(arm, own),
+                }
+                result["mu"].append(np.asarray(adapted.mu))
+                result["residual"].append(_span_residual(primitives, arm))
+                for name, trajectory in runs.items():
+                    result[f"{name}/states"].append(np.asarray(trajectory.states))
+                    result[f"{name}/controls"].append(np.asarray(trajectory.controls))
+                result["adapted/outputs"].append(np.asarray(runs["adapted"].outputs))
+                finite = [np.asarray(t.finite).all() for t in runs.values()]
+                result["finite"].append(np.all(finite))
+            return {key: np.asarray(value) for key, value in result.items()}
+
+        manifest = {"size": config.size, **asdict(self)}
+        out = run_chunks(members, simulate_members, config.chunks, MEMBER_CHUNK, config=manifest)
         out.update(
             {
                 "members": members,
                 "vertices": corners[chosen],
-                "times": np.asarray(runs["adapted"].times[0]),
+                "times": np.asarray(self.dt * jnp.arange(steps + 1)),
                 "targets": np.asarray(self.targets),
                 "mu_sum": out["mu"].sum(axis=-1),
                 "n_primitives": np.asarray(

@@ -14,7 +14,7 @@ a 20 % mass mismatch of the controller's model) and measures the endpoint error.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import ClassVar
 
@@ -38,7 +38,18 @@ from ...plants import Chain
 from ...plants.mismatch import scaled_inertia
 from ...sim import ForcePulse, Trajectory, simulate_batch
 from ...tasks import CentreOut
-from ..base import Check, Experiment, ExperimentConfig, Result, Table, invariant, register, seed
+from ..base import (
+    Check,
+    Experiment,
+    ExperimentConfig,
+    Result,
+    Table,
+    by_size,
+    invariant,
+    register,
+    seed,
+)
+from ..chunks import run_chunks
 from ..reach_checks import ENDPOINT_TOLERANCE, finite_check
 
 VARIANTS = ("feedforward", "constant_gain", "terminal_gain")
@@ -124,7 +135,12 @@ class NFRobustness(Experiment):
     One `simulate_batch` per (variant, condition); the nominal and mismatch runs carry
     a zero-force pulse so that a variant's three noise-free runs share one compiled
     rollout (the zero force adds exactly nothing). `config.quick` cuts the run to
-    4 targets and 4 noise keys per target.
+    `quick_targets` = 4 targets and `quick_keys` = 4 noise keys per target; the full
+    run draws `full_keys` = 160 noise keys per target, because the seed gives no noise
+    sample and ten times the samples shrink the standard errors of the noise
+    condition's mean endpoint errors by sqrt(10) (the targets stay `n_targets`: the
+    noise is the sampled quantity). The full run simulates the variants in resumable
+    chunks of one variant each (`run_chunks`).
 
     The endpoint errors of every variant and condition are in the table "endpoint
     error at T" and the checks. Nominally the feedback variants do not coincide with
@@ -150,6 +166,13 @@ class NFRobustness(Experiment):
         "nori-frezza-2005-motion-primitives, section 4.2 (eqs. (24)-(27), Note 7), "
         "section 6.1.2 (eq. (36)), section 8 (Table 4, eq. (41))"
     )
+    description: ClassVar[str] = (
+        "Section 4.2 (eqs. (24)-(27)) and Note 7: feedforward primitives are not robust, "
+        "feedback on the nominal trajectory makes them so. Table 4's minimum-jerk task "
+        "primitives drive the arm of Table 1 feedforward, with Table 4's constant gain G "
+        "and with Note 7's time-varying LQ gain, under control noise, a force pulse at "
+        "the hand and a 20 % mass mismatch, and the endpoint errors are compared."
+    )
 
     q0: tuple[float, float] = (np.pi / 4, np.pi / 2)
     radius: float = 0.12
@@ -165,13 +188,14 @@ class NFRobustness(Experiment):
     mass_scale: float = 1.2
     quick_targets: int = 4
     quick_keys: int = 4
+    full_keys: int = 160
 
     def __post_init__(self):
         for name in ("radius", "movement_time", "dt", "pulse_duration", "mass_scale"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive number, got {value!r}")
-        for name in ("n_targets", "noise_keys", "quick_targets", "quick_keys"):
+        for name in ("n_targets", "noise_keys", "quick_targets", "quick_keys", "full_keys"):
             value = getattr(self, name)
             if not (isinstance(value, int | np.integer) and value >= 1):
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
@@ -202,10 +226,29 @@ class NFRobustness(Experiment):
         start = round(start / self.dt) * self.dt
         return ForcePulse(jnp.asarray(self.pulse_force, jnp.float64), start, self.pulse_duration)
 
+    def counts(self, size: str) -> dict[str, int]:
+        """Targets and noise keys per target at `size` (one of `SIZES`)."""
+        return {
+            "targets": by_size(
+                size, quick=self.quick_targets, default=self.n_targets, full=self.n_targets
+            ),
+            "noise_keys": by_size(
+                size, quick=self.quick_keys, default=self.noise_keys, full=self.full_keys
+            ),
+        }
+
+    def work(self, size: str) -> float:
+        """Rollout steps: per variant, three noise-free batches of the targets and the
+        noise batch of targets x keys, each `movement_time / dt` steps."""
+        counts = self.counts(size)
+        rollouts = counts["targets"] * (len(CONDITIONS) - 1 + counts["noise_keys"])
+        return float(len(VARIANTS) * rollouts * round(self.movement_time / self.dt))
+
     def run(self, config: ExperimentConfig) -> Result:
-        """Simulate every (variant, condition) in one `simulate_batch` each."""
-        n_targets = self.quick_targets if config.quick else self.n_targets
-        keys = self.quick_keys if config.quick else self.noise_keys
+        """Simulate every (variant, condition) in one `simulate_batch` each (the
+        variants in resumable chunks when full)."""
+        counts = self.counts(config.size)
+        n_targets, keys = counts["targets"], counts["noise_keys"]
         arm = plants.get("nori_frezza_arm")
         heavy = scaled_inertia(arm, self.mass_scale)
         T = self.movement_time
@@ -229,7 +272,11 @@ class NFRobustness(Experiment):
             ),
             "mass_scale": np.asarray(self.mass_scale),
         }
-        for variant, primitives in primitive_sets(T).items():
+        sets = primitive_sets(T)
+
+        def simulate_variant(variant: str) -> Result:
+            """Every condition of one variant."""
+            primitives = sets[variant]
             exact = TaskPrimitiveController(arm, primitives)
             # A zero force adds exactly nothing; with it the three noise-free conditions
             # of a variant share one compiled rollout (compiling dominates the run time).
@@ -244,10 +291,23 @@ class NFRobustness(Experiment):
                 "pulse": (exact, reaches, {"force_pulse": pulse}),
                 "mismatch": (TaskPrimitiveController(heavy, primitives), reaches, no_pulse),
             }
+            arrays: Result = {}
             for condition, (controller, batch, options) in runs.items():
                 x0s, task, goal = batch.initial_states(), batch.tasks(), batch.targets
                 trajectory = simulate_batch(arm, controller, x0s, task, self.dt, steps, **options)
-                result.update(_arrays(f"{variant}/{condition}", trajectory, goal, condition))
+                arrays.update(_arrays(condition, trajectory, goal, condition))
+            return arrays
+
+        def simulate_variants(indices: np.ndarray) -> Result:
+            """The variants `indices` (into `VARIANTS`), their arrays stacked."""
+            runs = [simulate_variant(VARIANTS[i]) for i in indices]
+            return {k: np.stack([run[k] for run in runs]) for k in runs[0]}
+
+        manifest = {"size": config.size, **asdict(self)}
+        indices = np.arange(len(VARIANTS))
+        stacked = run_chunks(indices, simulate_variants, config.chunks, 1, config=manifest)
+        for i, variant in enumerate(VARIANTS):
+            result.update({f"{variant}/{k}": v[i] for k, v in stacked.items()})
         gain = terminal_gain(T)
         result["terminal_gain/spectral_radius"] = np.asarray(
             zoh_spectral_radius(gain, self.dt, steps)

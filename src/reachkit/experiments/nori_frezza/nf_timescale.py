@@ -37,6 +37,7 @@ from ..base import (
     ExperimentConfig,
     Result,
     Table,
+    by_size,
     count_check,
     invariant,
     register,
@@ -82,7 +83,9 @@ class NFTimescale(Experiment):
     between 1.2 and 2.2 rad). T = 1 s (the seed gives none), so the movement times
     T / alpha for alpha = 0.5, 1, 1.7, 3 are 2, 1, 0.59 and 0.33 s: slow to fast human
     reaches. Both families (`primitives_for`) in the default run, minimum jerk alone
-    with `quick` (each (family, alpha) compiles its own rollout).
+    with `quick` (each (family, alpha) compiles its own rollout). Full: the default's
+    families, targets and alphas, because the seed states none and the reaches are
+    deterministic: no statistic grows with more of them.
 
     Controller: `TimeScaledController(model, primitives, alpha)`, one primitives
     object per family shared by every alpha; `controller_model` None means the plant
@@ -107,6 +110,13 @@ class NFTimescale(Experiment):
     seed: ClassVar[str] = (
         "nori-frezza-2005-motion-primitives, section 5.2, Prop. 6, eq. (30), Appendix D"
     )
+    description: ClassVar[str] = (
+        "Section 5.2 (Prop. 6, eq. (30)) and Appendix D (eqs. (62)-(63)): one set of n + "
+        "2 joint-space primitives reaches a target in any movement time T / alpha, only "
+        "the combinators changing with alpha. It checks that the arm reaches at T / "
+        "alpha, that the trajectories coincide in normalized time and that the torque "
+        "grows as alpha^2."
+    )
 
     q0: tuple[float, float] = (np.pi / 4, np.pi / 2)
     displacements: tuple[tuple[float, float], ...] = ((0.5, -0.4), (-0.3, 0.5), (0.4, 0.6))
@@ -115,9 +125,19 @@ class NFTimescale(Experiment):
     steps: int = 1000
     controller_model: Chain | None = None
 
-    def families(self, quick: bool) -> tuple[str, ...]:
-        """The primitive families run: both, or minimum jerk alone when quick."""
-        return ("minimum_jerk",) if quick else FAMILIES
+    def families(self, size: str) -> tuple[str, ...]:
+        """The primitive families run at `size` (one of `SIZES`): both, or minimum jerk
+        alone when quick."""
+        return by_size(size, quick=("minimum_jerk",), default=FAMILIES, full=FAMILIES)
+
+    def counts(self, size: str) -> dict[str, int]:
+        """The number of primitive families run at `size`."""
+        return {"families": len(self.families(size))}
+
+    def work(self, size: str) -> float:
+        """Rollout steps: families x alphas x targets x steps."""
+        batch = len(self.alphas) * len(self.displacements) * self.steps
+        return float(self.counts(size)["families"] * batch)
 
     def run(self, config: ExperimentConfig) -> Result:
         """Simulate every (family, alpha) reach batch; seconds per rollout compile."""
@@ -133,7 +153,7 @@ class NFTimescale(Experiment):
         alphas = np.asarray(self.alphas, dtype=float)
         alpha_grid = np.linspace(0.25, 3.5, 66)
         tau = np.linspace(0.0, 1.0, steps + 1)
-        families = self.families(config.quick)
+        families = self.families(config.size)
         result: Result = {
             "alphas": alphas,
             "alpha_grid": alpha_grid,
