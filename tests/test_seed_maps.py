@@ -10,9 +10,9 @@ import re
 
 import pytest
 
-#: The packages whose docstring maps a seed (add reachkit.control.multiref and
-#: reachkit.control.hierarchical when their maps are written).
-SEED_PACKAGES = ("reachkit.control.primitives",)
+#: The packages whose docstring maps a seed (add reachkit.control.hierarchical when its
+#: map is written).
+SEED_PACKAGES = ("reachkit.control.primitives", "reachkit.control.multiref")
 
 DOTTED_NAME = re.compile(r"`([A-Za-z_]\w*(?:\.[A-Za-z_]\w*)+)`")
 

@@ -1,15 +1,18 @@
 """Inverse kinematics: joint angles that put the task output at given positions.
 
-The analytic solution of the planar two-link arm (Nori-Frezza Table 1's arm);
-the 4-DOF arm's analytic and a numerical inverse kinematics belong here too.
+The analytic solution of the planar two-link arm (Nori-Frezza Table 1's arm), the
+geometric one of the 4-DOF HOAP-2 arm over its swivel angle (Hersch-Billard 3.4),
+and a numerical one (box-projected damped Newton) for any chain.
 """
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
+from jax import Array, lax
 
-from .._validate import check_finite, check_shape
+from .._validate import check_finite, check_positive, check_shape, is_concrete
 from .chain import Chain
 
 
@@ -63,3 +66,195 @@ def elbow_inverse_kinematics(chain: Chain, positions) -> np.ndarray:
         l2 * np.sin(q2), l1 + l2 * np.cos(q2)
     )
     return np.stack([q1, q2], -1)
+
+
+_HOAP2_AXES = np.array([[0.0, 1, 0], [0, 0, 1], [1, 0, 0], [0, 1, 0]])
+
+
+def hoap2_link_lengths(chain: Chain) -> tuple[Array, Array]:
+    """(upper arm l1, forearm l2) [m] of a chain with `hoap2_arm`'s structure.
+
+    Raises TypeError for a plant that is not a `Chain`, ValueError unless the chain
+    has hoap2_arm's structure: revolute axes y, z, x, y in frames without rotation,
+    the three shoulder axes through one point, the elbow at (l1, 0, 0) and the hand
+    at (l2, 0, 0) in the elbow's frame, the output the 3-D hand position. The
+    structure is checked on concrete chains only (a traced chain, inside `jit`,
+    has been checked where it was built).
+    """
+    if not isinstance(chain, Chain):
+        raise TypeError(f"chain must be a reachkit Chain, got {type(chain).__name__}")
+    if chain.nq != 4 or chain.task_axes != (0, 1, 2):
+        raise ValueError(
+            f"a 4-DOF arm with a 3-D output is expected, got {chain.name} with "
+            f"nq = {chain.nq}, task_axes = {chain.task_axes}"
+        )
+    if is_concrete(chain.placement_translations, chain.tip_translation, chain.axes):
+        _check_hoap2_structure(chain)
+    return chain.placement_translations[3, 0], chain.tip_translation[0]
+
+
+def _check_hoap2_structure(chain: Chain) -> None:
+    offsets = np.asarray(chain.placement_translations)
+    tip = np.asarray(chain.tip_translation)
+    structure = (
+        chain.joint_types == ("revolute",) * 4
+        and np.allclose(np.asarray(chain.axes), _HOAP2_AXES)
+        and np.allclose(np.asarray(chain.placement_rotations), np.eye(3))
+        and np.allclose(np.asarray(chain.tip_rotation), np.eye(3))
+        and np.allclose(offsets[:3], 0.0)
+        and np.allclose(offsets[3, 1:], 0.0)
+        and np.allclose(tip[1:], 0.0)
+        and offsets[3, 0] > 0
+        and tip[0] > 0
+    )
+    if not structure:
+        raise ValueError(
+            f"{chain.name} does not have hoap2_arm's structure (revolute axes y, z, x, y "
+            "through a spherical shoulder, links along x): use numerical_inverse_kinematics"
+        )
+
+
+def _rotation_y(angle: Array) -> Array:
+    c, s = jnp.cos(angle), jnp.sin(angle)
+    return jnp.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def _rotation_z(angle: Array) -> Array:
+    c, s = jnp.cos(angle), jnp.sin(angle)
+    return jnp.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def swivel_basis(axis: Array) -> tuple[Array, Array]:
+    """Unit vectors (a, b), (3,) each, with (axis, a, b) a right-handed orthonormal frame.
+
+    a is the component of z (of x when the axis is within 25 degrees of z)
+    orthogonal to the unit `axis`; the swivel angle phi places the elbow along
+    cos(phi) a + sin(phi) b.
+    """
+    reference = jnp.where(jnp.abs(axis[2]) < 0.9, jnp.array([0.0, 0, 1]), jnp.array([1.0, 0, 0]))
+    a = reference - (reference @ axis) * axis
+    a = a / jnp.linalg.norm(a)
+    return a, jnp.cross(axis, a)
+
+
+def _hoap2_solutions(l1: Array, l2: Array, position: Array, swivel: Array) -> Array:
+    """The four joint vectors (4, 4) [rad] that put the hand at `position` with the
+    elbow at swivel angle `swivel`: two elbow signs times two shoulder branches."""
+    r = jnp.linalg.norm(position)
+    axis = position / jnp.maximum(r, jnp.finfo(float).tiny)
+    a, b = swivel_basis(axis)
+    along = (l1**2 - l2**2 + r**2) / (2 * r)
+    radius = jnp.sqrt(jnp.maximum(l1**2 - along**2, 0.0))
+    direction = (along * axis + radius * (jnp.cos(swivel) * a + jnp.sin(swivel) * b)) / l1
+    dy = jnp.clip(direction[1], -1.0, 1.0)
+    elbow = jnp.arccos(jnp.clip((r**2 - l1**2 - l2**2) / (2 * l1 * l2), -1.0, 1.0))
+
+    def solution(q2_cos_sign, q4):
+        cos2 = q2_cos_sign * jnp.sqrt(1.0 - dy**2)
+        q2 = jnp.arctan2(dy, cos2)
+        q1 = jnp.arctan2(-direction[2] * cos2, direction[0] * cos2)
+        local = (_rotation_y(q1) @ _rotation_z(q2)).T @ position
+        vz = -l2 * jnp.sin(q4)
+        q3 = jnp.arctan2(-local[1] * vz, local[2] * vz)
+        return jnp.stack([q1, q2, q3, q4])
+
+    signs = jnp.array([1.0, -1.0, 1.0, -1.0])
+    elbows = jnp.array([-1.0, -1.0, 1.0, 1.0]) * elbow
+    return jax.vmap(solution)(signs, elbows)
+
+
+def hoap2_inverse_kinematics(chain: Chain, position, swivel) -> tuple[Array, Array]:
+    """Geometric inverse kinematics of the 4-DOF arm over its swivel angle.
+
+    Hersch-Billard section 3.4 samples the target manifold Theta_T = {q : K(q) =
+    position} "using a geometrical inverse kinematics algorithm". With the
+    shoulder at the origin, |K(q)| fixes the elbow, cos q4 = (r^2 - l1^2 - l2^2) /
+    (2 l1 l2), r = |position|; the elbow then lies on a circle about the
+    shoulder-hand axis u = position / r, at distance c = (l1^2 - l2^2 + r^2) / (2 r)
+    along it and radius sqrt(l1^2 - c^2), at the swivel angle phi (frame
+    `swivel_basis(u)`). The elbow's direction d = R_y(q1) R_z(q2) e_x gives q2
+    (two branches, cos q2 >= 0 or <= 0) and q1; q3 rotates the forearm's plane
+    about the upper arm onto the hand. Each phi gives four solutions (elbow q4 < 0
+    or > 0, times the two shoulder branches); every angle is in (-pi, pi]. In the
+    gimbal configuration cos q2 = 0 (SAA = -90 deg) the SFE and SHR axes align and
+    only their combination is determined: the solution takes q1 = 0 (one point of
+    that circle of solutions).
+
+    Parameters: `chain` with hoap2_arm's structure (`hoap2_link_lengths`);
+    `position` (3,) [m] in the shoulder frame; `swivel` (S,) [rad].
+    Returns (solutions (S, 4, 4) [rad], valid (S, 4) bool): valid marks solutions
+    within the joint limits of a reachable position, |l1 - l2| < r < l1 + l2
+    (outside it, or on its singular boundary, every solution is invalid and
+    the solutions are meaningless). Pure JAX past the validation (jit, vmap).
+    Raises TypeError/ValueError for a chain of another structure, wrong shapes
+    or non-finite values.
+    """
+    l1, l2 = hoap2_link_lengths(chain)
+    position = jnp.asarray(position, dtype=float)
+    swivel = jnp.asarray(swivel, dtype=float)
+    check_shape("position", position, (3,))
+    check_shape("swivel", swivel, (None,))
+    check_finite("position", position)
+    check_finite("swivel", swivel)
+    solutions = jax.vmap(lambda phi: _hoap2_solutions(l1, l2, position, phi))(swivel)
+    r = jnp.linalg.norm(position)
+    reachable = (r > jnp.abs(l1 - l2)) & (r < l1 + l2)
+    return solutions, reachable & within_limits(chain, solutions)
+
+
+def within_limits(chain: Chain, q: Array) -> Array:
+    """True where joint vectors q (..., nq) lie in the chain's box [lower, upper]."""
+    return jnp.all((q >= chain.lower) & (q <= chain.upper), axis=-1)
+
+
+def numerical_inverse_kinematics(
+    chain: Chain, position, seeds, *, steps: int = 100, damping: float = 1e-3, max_step=0.5
+) -> tuple[Array, Array]:
+    """Joint vectors near `seeds` with output `position`, by box-projected damped Newton.
+
+    From each seed q_0, `steps` iterations of the damped least-squares step
+        q_{k+1} = clip(q_k + s_k, lower, upper),
+        s_k = J^T (J J^T + damping^2 I)^{-1} (position - y(q_k)),
+    with J = dy/dq (ny, nq) at q_k, y the chain's task output, and s_k scaled
+    down to at most `max_step` [rad or m] in norm. Its fixed points inside the box
+    with J of full row rank are exactly the solutions of y(q) = position; near
+    them the error contracts by damping^2 / (sigma_min^2 + damping^2) per step
+    (sigma_min the smallest singular value of J), so damping [m] should be well
+    below the Jacobian's singular values. Different seeds reach different points
+    of the solution manifold: the numerical sampler of Hersch-Billard section 3.4.
+
+    Parameters: `position` (ny,) [m]; `seeds` (S, nq) [rad or m] inside the box.
+    Returns (solutions (S, nq), residuals (S,) = |y(q) - position| [m]); a solution
+    counts only where its residual is small (the caller's tolerance). Pure JAX
+    past the validation. Raises TypeError/ValueError for a plant that is not a
+    `Chain`, wrong shapes, non-finite values or non-positive parameters.
+    """
+    if not isinstance(chain, Chain):
+        raise TypeError(f"chain must be a reachkit Chain, got {type(chain).__name__}")
+    position = jnp.asarray(position, dtype=float)
+    seeds = jnp.asarray(seeds, dtype=float)
+    check_shape("position", position, (chain.ny,))
+    check_shape("seeds", seeds, (None, chain.nq))
+    check_finite("position", position)
+    check_finite("seeds", seeds)
+    check_positive("damping", damping)
+    check_positive("max_step", max_step)
+    if not (isinstance(steps, int) and steps >= 1):
+        raise ValueError(f"steps must be a positive integer, got {steps!r}")
+    axes = jnp.asarray(chain.task_axes)
+
+    def error(q):
+        return position - chain.fk(q)[axes]
+
+    def iterate(_, q):
+        jac = chain.output_jacobian(q)
+        gram = jac @ jac.T + damping**2 * jnp.eye(chain.ny)
+        step = jac.T @ jnp.linalg.solve(gram, error(q))
+        step = step * jnp.minimum(1.0, max_step / jnp.maximum(jnp.linalg.norm(step), 1e-300))
+        return jnp.clip(q + step, chain.lower, chain.upper)
+
+    def solve(seed):
+        q = lax.fori_loop(0, steps, iterate, jnp.clip(seed, chain.lower, chain.upper))
+        return q, jnp.linalg.norm(error(q))
+
+    return jax.vmap(solve)(seeds)

@@ -1,0 +1,58 @@
+"""Hersch & Billard 2008: reaching with multi-referential dynamical systems.
+
+Seed: ../shared/seeds/hersch-billard-2008-multireferential-reaching.txt. Two VITE
+dynamical systems, one on the joint angles theta and one on the end-effector
+position x, kept coherent (x = K(theta)) by a weighted projection; target
+redundancy, joint-limit avoidance and robustness to singularities.
+
+Seed map (what exists so far; the controller that composes them, the experiments
+and the benchmark are still to come, issue 9):
+
+- Eq. (3), the VITE model (section 2.2.1), continuous form:
+  `reachkit.control.multiref.vite.Vite.acceleration`, `reachkit.control.multiref.vite.Vite.field`;
+  its stability, no-overshoot and critical-damping conditions (Fig. 1):
+  `reachkit.control.multiref.vite.Vite.is_stable`,
+  `reachkit.control.multiref.vite.Vite.overshoots`,
+  `reachkit.control.multiref.vite.Vite.continuous_overshoots`,
+  `reachkit.control.multiref.vite.Vite.critical_beta`.
+- Eqs. (19)-(22), the discrete VITE of each sub-system (section 3.5):
+  `reachkit.control.multiref.vite.Vite.desired_velocity`; eq. (25) for one VITE
+  alone: `reachkit.control.multiref.vite.Vite.step`, `reachkit.control.multiref.vite.Vite.rollout`.
+- Eqs. (6)-(14), coherence enforcement (section 3.3; eq. (14) proved in the
+  Appendix): `reachkit.control.multiref.coherence.coherence` (form="eq13" or "eq14");
+  eq. (29), the damped least-squares special case, is a test of it.
+- Eq. (28), joint-limit avoidance by weight modulation (section 3.6, Fig. 4):
+  `reachkit.control.multiref.weights.joint_limit_modulation`,
+  `reachkit.control.multiref.weights.inverse_joint_weights`; the link-length scaling
+  of the joint weights: `reachkit.control.multiref.weights.lever_lengths`.
+- Eqs. (31)-(32), robustness to singularities (section 3.7):
+  `reachkit.control.multiref.coherence.jm_sharp`,
+  `reachkit.control.multiref.weights.jm_condition_number`,
+  `reachkit.control.multiref.weights.jm_condition_bound`.
+- Section 3.4, target configuration redundancy: the target manifold
+  `reachkit.control.multiref.target_manifold.TargetManifold` (analytic for the 4-DOF
+  arm, `reachkit.control.multiref.target_manifold.analytic_manifold` over the swivel
+  angle by `reachkit.plants.inverse_kinematics.hoap2_inverse_kinematics`; numerical
+  for any chain, `reachkit.control.multiref.target_manifold.numerical_manifold`),
+  the closest sample `reachkit.control.multiref.target_manifold.initial_target`,
+  eqs. (18)/(27) `reachkit.control.multiref.target_manifold.update_target_configuration`,
+  and the drift guard `reachkit.control.multiref.target_manifold.guarded_target_update`.
+"""
+
+from .coherence import coherence as coherence
+from .coherence import jm_sharp as jm_sharp
+from .target_manifold import GuardedUpdate as GuardedUpdate
+from .target_manifold import TargetManifold as TargetManifold
+from .target_manifold import analytic_manifold as analytic_manifold
+from .target_manifold import closest_sample as closest_sample
+from .target_manifold import guarded_target_update as guarded_target_update
+from .target_manifold import initial_target as initial_target
+from .target_manifold import numerical_manifold as numerical_manifold
+from .target_manifold import target_velocity as target_velocity
+from .target_manifold import update_target_configuration as update_target_configuration
+from .vite import Vite as Vite
+from .weights import inverse_joint_weights as inverse_joint_weights
+from .weights import jm_condition_bound as jm_condition_bound
+from .weights import jm_condition_number as jm_condition_number
+from .weights import joint_limit_modulation as joint_limit_modulation
+from .weights import lever_lengths as lever_lengths

@@ -1,0 +1,147 @@
+"""The coherence constraint of Hersch-Billard section 3.3 (eqs. 6-14, Appendix).
+
+Each step, the joint VITE proposes a joint velocity theta_dot_d (n,) [rad/s] and the
+Cartesian VITE an end-effector velocity x_dot_d (m,) [m/s]; they are not coherent
+(x_dot_d != J theta_dot_d). The coherent pair closest to them in the weighted norm of
+eq. 6,
+
+    min 1/2 (|theta_dot - theta_dot_d|^2_{W_theta} + |x_dot - x_dot_d|^2_{W_x})
+    u.c. x_dot = J theta_dot                                              (eq. 7)
+
+has the closed forms eq. 13 (an n x n solve) and eq. 14 (an m x m solve). The map is
+linear in (theta_dot_d, x_dot_d), so displacements per step (tau theta_dot_d,
+tau x_dot_d, eq. 25) project the same way as velocities.
+
+The weights are diagonal (section 3.3) and given by their inverses, the diagonals
+`w_theta_inv` (n,) and `w_x_inv` (m,), all >= 0. Only their ratio matters, and a zero
+inverse weight is an infinite weight: `w_theta_inv = 0` is the pure joint controller
+(theta_dot = theta_dot_d), `w_x_inv = 0` the pure Cartesian one
+(J theta_dot = x_dot_d), the two limits section 3.3 reaches through eq. 14.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import jax.scipy.linalg as jsl
+import numpy as np
+from jax import Array
+from jax.typing import ArrayLike
+
+from ..._validate import check_finite, check_positive, check_shape, is_concrete
+
+
+def jm_sharp(jacobian: ArrayLike, w_theta_inv: ArrayLike, w_x_inv: ArrayLike) -> Array:
+    """J_m^# = W_x^-1 + J W_theta^-1 J^T, Hersch-Billard eq. (31), shape (m, m).
+
+    jacobian: (m, n) [m/rad]; w_theta_inv: (n,) [rad^2 per unit cost]; w_x_inv: (m,)
+    [m^2 per unit cost]. Symmetric positive semidefinite; positive definite when
+    every entry of w_x_inv is > 0, or when J diag(w_theta_inv) J^T has rank m.
+    """
+    J = jnp.asarray(jacobian, dtype=float)
+    if J.ndim != 2:
+        raise ValueError(f"jacobian must be a matrix (m, n), got shape {J.shape}")
+    check_shape("w_theta_inv", w_theta_inv, (J.shape[1],))
+    check_shape("w_x_inv", w_x_inv, (J.shape[0],))
+    return jnp.diag(jnp.asarray(w_x_inv)) + (J * jnp.asarray(w_theta_inv)) @ J.T
+
+
+def coherence(
+    jacobian: ArrayLike,
+    theta_dot_d: ArrayLike,
+    x_dot_d: ArrayLike,
+    w_theta_inv: ArrayLike,
+    w_x_inv: ArrayLike,
+    *,
+    form: str = "eq14",
+) -> tuple[Array, Array]:
+    """Coherent velocities, Hersch-Billard eq. (14) (eqs. 23-24) or eq. (13).
+
+    form="eq14" (the seed's choice, eqs. 40, 37, 24; Appendix eq. 41):
+
+        lambda    = J_m^#^-1 (x_dot_d - J theta_dot_d),   J_m^# of eq. (31)
+        theta_dot = theta_dot_d + W_theta^-1 J^T lambda
+        x_dot     = J theta_dot
+
+    defined where J_m^# is positive definite: every w_x_inv > 0 (any J, the
+    singularity robustness of section 3.7), or w_x_inv >= 0 with
+    J diag(w_theta_inv) J^T of rank m (pure Cartesian control away from
+    singularities).
+
+    form="eq13": theta_dot = J_n^#^-1 (W_theta theta_dot_d + J^T W_x x_dot_d), with
+    J_n^# = W_theta + J^T W_x J (eq. 30), defined only for finite weights (every
+    entry of w_theta_inv and w_x_inv > 0; J_n^# is then positive definite for any J).
+    The two agree wherever both are defined. Both solve by Cholesky.
+
+    Args:
+        jacobian: J (m, n) of the kinematic function at the current configuration
+            [m/rad].
+        theta_dot_d: (n,) the joint VITE's desired velocity [rad/s] (or displacement
+            per step [rad]).
+        x_dot_d: (m,) the Cartesian VITE's desired velocity [m/s] (or displacement [m]).
+        w_theta_inv: (n,) diagonal of W_theta^-1, >= 0.
+        w_x_inv: (m,) diagonal of W_x^-1, >= 0.
+        form: "eq14" or "eq13".
+
+    Returns:
+        (theta_dot (n,), x_dot (m,)), coherent: x_dot = J theta_dot.
+
+    Raises ValueError for bad shapes, non-finite or negative inverse weights, an
+    unknown form, and concrete inputs outside the chosen form's domain; under `jit`
+    the result is NaN there.
+    """
+    if form not in _SOLVERS:
+        raise ValueError(f"form must be one of {sorted(_SOLVERS)}, got {form!r}")
+    J, theta_dot_d, x_dot_d, w_theta_inv, w_x_inv = _check_inputs(
+        jacobian, theta_dot_d, x_dot_d, w_theta_inv, w_x_inv
+    )
+    theta_dot = _SOLVERS[form](J, theta_dot_d, x_dot_d, w_theta_inv, w_x_inv)
+    return theta_dot, J @ theta_dot
+
+
+def _eq14(J, theta_dot_d, x_dot_d, w_theta_inv, w_x_inv) -> Array:
+    """Eq. (14): the m x m solve with J_m^#."""
+    gram = jm_sharp(J, w_theta_inv, w_x_inv)
+    if is_concrete(gram) and not np.all(np.linalg.eigvalsh(np.asarray(gram)) > 0):
+        raise ValueError(
+            "eq. 14 needs J_m^# = W_x^-1 + J W_theta^-1 J^T positive definite (w_x_inv > 0, "
+            f"or J diag(w_theta_inv) J^T of full rank); got eigenvalues "
+            f"{np.linalg.eigvalsh(np.asarray(gram)).tolist()}"
+        )
+    multiplier = jsl.cho_solve(jsl.cho_factor(gram), x_dot_d - J @ theta_dot_d)
+    return theta_dot_d + w_theta_inv * (J.T @ multiplier)
+
+
+def _eq13(J, theta_dot_d, x_dot_d, w_theta_inv, w_x_inv) -> Array:
+    """Eq. (13): the n x n solve with J_n^# (eq. 30), finite weights only."""
+    check_positive("w_theta_inv (eq. 13 needs finite weights W_theta)", w_theta_inv)
+    check_positive("w_x_inv (eq. 13 needs finite weights W_x)", w_x_inv)
+    w_theta, w_x = 1.0 / w_theta_inv, 1.0 / w_x_inv
+    gram = jnp.diag(w_theta) + (J.T * w_x) @ J
+    rhs = w_theta * theta_dot_d + J.T @ (w_x * x_dot_d)
+    return jsl.cho_solve(jsl.cho_factor(gram), rhs)
+
+
+_SOLVERS = {"eq14": _eq14, "eq13": _eq13}
+
+
+def _check_inputs(jacobian, theta_dot_d, x_dot_d, w_theta_inv, w_x_inv) -> tuple[Array, ...]:
+    """Shapes, finiteness and signs of the coherence inputs; returns them as arrays."""
+    J = jnp.asarray(jacobian, dtype=float)
+    if J.ndim != 2:
+        raise ValueError(f"jacobian must be a matrix (m, n), got shape {J.shape}")
+    m, n = J.shape
+    named = {
+        "jacobian": (J, (m, n)),
+        "theta_dot_d": (theta_dot_d, (n,)),
+        "x_dot_d": (x_dot_d, (m,)),
+        "w_theta_inv": (w_theta_inv, (n,)),
+        "w_x_inv": (w_x_inv, (m,)),
+    }
+    for name, (value, shape) in named.items():
+        check_shape(name, value, shape)
+        check_finite(name, value)
+    for name in ("w_theta_inv", "w_x_inv"):
+        value = named[name][0]
+        if is_concrete(value) and not np.all(np.asarray(value) >= 0):
+            raise ValueError(f"{name} must be >= 0 (inverse weights), got {np.asarray(value)}")
+    return tuple(jnp.asarray(value, dtype=float) for value, _ in named.values())

@@ -1,0 +1,241 @@
+"""Target-configuration redundancy of Hersch-Billard section 3.4.
+
+The joint-space VITE system needs one target configuration theta_T on the target
+manifold Theta_T = {theta : K(theta) = x_T}. It is initialized by sampling
+Theta_T and taking the sample closest to the current configuration theta, then
+moved along Theta_T towards theta by eq. (18) / (27), which follows a moving
+target (xdot_T) and corrects the drift of K(theta_T) away from x_T.
+
+Taken literally, a full step of eq. (27) moves theta_T by its whole null-space
+distance to theta; while theta is far from Theta_T the step is large, the
+first-order correction leaves a second-order error, and theta_T can oscillate
+and drift off the manifold or out of the joint box. `guarded_target_update` clips
+each step to the joint box and re-initializes theta_T from the manifold when the
+drift |K(theta_T) - x_T| exceeds a tolerance, before or after the step (the
+"before" case is the seed's re-initialization after a sudden target
+displacement).
+
+Lengths in metres, angles in radians, times in seconds; K is the chain's task
+output fk(q)[task_axes].
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import Array, lax
+
+from ..._linalg import rank_rtol
+from ..._validate import check_finite, check_positive, check_shape
+from ...plants.chain import Chain
+from ...plants.inverse_kinematics import (
+    hoap2_inverse_kinematics,
+    hoap2_link_lengths,
+    numerical_inverse_kinematics,
+    within_limits,
+)
+
+#: The swivel-angle step of the authors' geometric inverse kinematics [rad].
+SWIVEL_STEP = np.pi / 100
+
+
+class TargetManifold(eqx.Module):
+    """A sampler of the target manifold Theta_T of a chain (Hersch-Billard 3.4).
+
+    Build it with `analytic_manifold` (4-DOF HOAP-2 arm, swivel angles) or
+    `numerical_manifold` (any chain, damped Newton from fixed seeds); `sample(x_T)`
+    returns candidate configurations and which of them are valid. Tolerance `tol`
+    [m] is the residual below which a numerical solution counts.
+    """
+
+    chain: Chain
+    parameters: Array
+    tol: float
+    analytic: bool = eqx.field(static=True)
+    steps: int = eqx.field(static=True)
+
+    def sample(self, x_target: Array) -> tuple[Array, Array]:
+        """Samples (S, nq) of Theta_T for x_target (ny,) [m] and valid (S,) bool: on
+        the manifold (to `tol`) and within the joint limits."""
+        if self.analytic:
+            solutions, valid = hoap2_inverse_kinematics(self.chain, x_target, self.parameters)
+            return solutions.reshape(-1, self.chain.nq), valid.reshape(-1)
+        solutions, residuals = numerical_inverse_kinematics(
+            self.chain, x_target, self.parameters, steps=self.steps
+        )
+        return solutions, (residuals <= self.tol) & within_limits(self.chain, solutions)
+
+
+def analytic_manifold(chain: Chain, swivel_step: float = SWIVEL_STEP) -> TargetManifold:
+    """Theta_T of the 4-DOF arm sampled at swivel angles 0, step, ..., < 2 pi [rad].
+
+    Each swivel angle gives four configurations (`hoap2_inverse_kinematics`), so
+    the default step pi / 100 (the authors') gives 800 candidates. Raises
+    TypeError/ValueError for a chain without hoap2_arm's structure or a step
+    outside (0, 2 pi].
+    """
+    hoap2_link_lengths(chain)
+    if not (np.ndim(swivel_step) == 0 and 0 < float(swivel_step) <= 2 * np.pi):
+        raise ValueError(f"swivel_step must be in (0, 2 pi] rad, got {swivel_step!r}")
+    swivel = jnp.arange(int(np.ceil(2 * np.pi / swivel_step - 1e-9))) * swivel_step
+    return TargetManifold(chain, swivel, 0.0, analytic=True, steps=0)
+
+
+def numerical_manifold(
+    chain: Chain, n_seeds: int = 64, *, key: Array, steps: int = 100, tol: float = 1e-9
+) -> TargetManifold:
+    """Theta_T of any chain sampled by damped Newton from `n_seeds` fixed seeds.
+
+    The seeds are uniform in the joint box (in [-pi, pi] along unbounded joints),
+    drawn once from `key`; `numerical_inverse_kinematics` runs `steps` iterations
+    from each, and a solution is valid when its residual is <= tol [m] (round-off
+    of fk is about 1e-16 times the reach; the default 1e-9 m leaves the damped
+    iteration room to converge). Raises TypeError/ValueError for bad arguments.
+    """
+    if not isinstance(chain, Chain):
+        raise TypeError(f"chain must be a reachkit Chain, got {type(chain).__name__}")
+    if not (isinstance(n_seeds, int) and n_seeds >= 1):
+        raise ValueError(f"n_seeds must be a positive integer, got {n_seeds!r}")
+    if not (isinstance(steps, int) and steps >= 1):
+        raise ValueError(f"steps must be a positive integer, got {steps!r}")
+    check_positive("tol", tol)
+    lower = jnp.where(jnp.isfinite(chain.lower), chain.lower, -jnp.pi)
+    upper = jnp.where(jnp.isfinite(chain.upper), chain.upper, jnp.pi)
+    seeds = jax.random.uniform(key, (n_seeds, chain.nq), minval=lower, maxval=upper)
+    return TargetManifold(chain, seeds, float(tol), analytic=False, steps=steps)
+
+
+def closest_sample(samples: Array, valid: Array, theta: Array) -> tuple[Array, Array]:
+    """The valid sample closest to theta in the Euclidean norm (Hersch-Billard 3.4).
+
+    samples (S, nq) [rad], valid (S,) bool, theta (nq,) [rad]. Returns (theta_T
+    (nq,), found): found is False when no sample is valid, and theta_T is then
+    theta itself. Pure JAX.
+    """
+    distances = jnp.where(valid, jnp.sum((samples - theta) ** 2, axis=-1), jnp.inf)
+    best = jnp.argmin(distances)
+    found = valid[best]
+    return jnp.where(found, samples[best], theta), found
+
+
+def initial_target(manifold: TargetManifold, x_target, theta) -> tuple[Array, Array]:
+    """theta_T (nq,) [rad] on Theta_T closest to theta (nq,) [rad], for x_target (ny,) [m],
+    and whether one was found (section 3.4's initialization). Raises ValueError for
+    wrong shapes or non-finite values."""
+    x_target, theta = _check_configuration(manifold.chain, x_target, theta)
+    return closest_sample(*manifold.sample(x_target), theta)
+
+
+def _output(chain: Chain, q: Array) -> Array:
+    return chain.fk(q)[jnp.asarray(chain.task_axes)]
+
+
+def target_velocity(chain: Chain, theta_target, theta, x_target, xd_target, tau) -> Array:
+    """tau * dtheta_T/dt (nq,) [rad] of Hersch-Billard eq. (18).
+
+        tau thetad_T = (J_T^+ J_T - I)(theta_T - theta)
+                       + J_T^+ (tau xd_T + x_T - K(theta_T)),
+    J_T = dK/dtheta at theta_T (ny, nq), J_T^+ = J_T^T (J_T J_T^T)^{-1} (a
+    pseudo-inverse with cutoff `rank_rtol`, equal to it at full row rank). The
+    minimizer of eqs. (15)-(16): the step closest to theta that moves K(theta_T)
+    by tau xd_T + (x_T - K(theta_T)) to first order.
+
+    theta_target, theta (nq,) [rad]; x_target (ny,) [m]; xd_target (ny,) [m/s];
+    tau > 0 [s]. Pure JAX past the validation.
+    """
+    arrays = _check_update(chain, theta_target, theta, x_target, xd_target, tau)
+    return _target_velocity(chain, *arrays, tau)
+
+
+def update_target_configuration(chain: Chain, theta_target, theta, x_target, xd_target, tau):
+    """theta_T after one step of Hersch-Billard eq. (27): theta_T + tau thetad_T (eq. 18).
+
+    Shapes and units as `target_velocity`; returns (nq,) [rad]. No guard: see
+    `guarded_target_update`.
+    """
+    return jnp.asarray(theta_target, dtype=float) + target_velocity(
+        chain, theta_target, theta, x_target, xd_target, tau
+    )
+
+
+class GuardedUpdate(NamedTuple):
+    """Result of `guarded_target_update`: theta_T (nq,) [rad]; reinitialized (bool):
+    the manifold was sampled again; found (bool): False when theta_T could not be
+    put on the manifold (no valid sample); drift [m]: |K(theta_T) - x_T(t + tau)|."""
+
+    theta_target: Array
+    reinitialized: Array
+    found: Array
+    drift: Array
+
+
+def guarded_target_update(
+    manifold: TargetManifold, theta_target, theta, x_target, xd_target, tau, *, tol
+) -> GuardedUpdate:
+    """Eq. (27) kept on the target manifold and inside the joint box.
+
+    1. The eq. (27) step, clipped to the joint box [lower, upper].
+    2. If the drift before the step, |K(theta_T) - x_T|, or after it,
+       |K(theta_T') - (x_T + tau xd_T)|, exceeds tol [m], theta_T' is replaced by
+       the sample of Theta_T for x_T + tau xd_T closest to theta (section 3.4's
+       initialization, also its re-initialization after a sudden target
+       displacement, which shows as a drift before the step).
+    The drift of the result is then <= tol whenever a valid sample exists (the
+    analytic samples lie on Theta_T to round-off), and the result lies in the box.
+
+    Shapes and units as `target_velocity`; tol > 0 [m]. Pure JAX past the
+    validation (the sampling runs only when needed, through `lax.cond`).
+    """
+    chain = manifold.chain
+    arrays = _check_update(chain, theta_target, theta, x_target, xd_target, tau)
+    check_positive("tol", tol)
+    theta_target, theta, x_target, xd_target = arrays
+    step = _target_velocity(chain, *arrays, tau)
+    candidate = jnp.clip(theta_target + step, chain.lower, chain.upper)
+    x_next = x_target + tau * xd_target
+    before = jnp.linalg.norm(_output(chain, theta_target) - x_target)
+    after = jnp.linalg.norm(_output(chain, candidate) - x_next)
+    reinitialize = (before > tol) | (after > tol)
+
+    def resample(_):
+        return closest_sample(*manifold.sample(x_next), theta)
+
+    new, found = lax.cond(
+        reinitialize, resample, lambda _: (candidate, jnp.asarray(True)), operand=None
+    )
+    new = jnp.where(found, new, candidate)
+    drift = jnp.linalg.norm(_output(chain, new) - x_next)
+    return GuardedUpdate(new, reinitialize, found & (drift <= tol), drift)
+
+
+def _target_velocity(chain, theta_target, theta, x_target, xd_target, tau):
+    jac = chain.output_jacobian(theta_target)
+    pinv = jnp.linalg.pinv(jac, rtol=rank_rtol(jac.shape))
+    null = pinv @ jac - jnp.eye(chain.nq)
+    correction = tau * xd_target + x_target - _output(chain, theta_target)
+    return null @ (theta_target - theta) + pinv @ correction
+
+
+def _checked(name: str, value, shape: tuple[int, ...]) -> Array:
+    value = jnp.asarray(value, dtype=float)
+    check_shape(name, value, shape)
+    check_finite(name, value)
+    return value
+
+
+def _check_configuration(chain: Chain, x_target, theta) -> tuple[Array, Array]:
+    return _checked("x_target", x_target, (chain.ny,)), _checked("theta", theta, (chain.nq,))
+
+
+def _check_update(chain, theta_target, theta, x_target, xd_target, tau):
+    if not isinstance(chain, Chain):
+        raise TypeError(f"chain must be a reachkit Chain, got {type(chain).__name__}")
+    x_target, theta = _check_configuration(chain, x_target, theta)
+    theta_target = _checked("theta_target", theta_target, (chain.nq,))
+    xd_target = _checked("xd_target", xd_target, (chain.ny,))
+    check_positive("tau", tau)
+    return theta_target, theta, x_target, xd_target

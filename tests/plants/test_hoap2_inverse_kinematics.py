@@ -1,0 +1,142 @@
+"""Inverse kinematics of the 4-DOF HOAP-2 arm (geometric, over the swivel angle) and
+the numerical damped-Newton inverse kinematics, on that arm and on a 7-DOF Panda."""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from reachkit.plants import get, load_urdf
+from reachkit.plants.inverse_kinematics import (
+    hoap2_inverse_kinematics,
+    numerical_inverse_kinematics,
+    swivel_basis,
+)
+from reachkit.plants.urdf import example_robot_urdf
+
+ARM = get("hoap2_arm")
+LOWER, UPPER = np.asarray(ARM.lower), np.asarray(ARM.upper)
+SWIVEL = jnp.arange(200) * jnp.pi / 100
+#: fk of the arm is a few products of rotations: its round-off is a few eps times
+#: the reach 0.201 m; 1e-14 m leaves a factor of about 100.
+ROUND_OFF = 1e-14
+
+
+@jax.jit
+def analytic(position, swivel):
+    return hoap2_inverse_kinematics(ARM, position, swivel)
+
+
+fk = jax.jit(lambda q: ARM.fk(q))
+fk_batch = jax.jit(jax.vmap(lambda q: ARM.fk(q)))
+
+
+@jax.jit
+def swivel_angle(q):
+    """The swivel angle of configuration q: its elbow's angle about the shoulder-hand axis."""
+    hand = ARM.fk(q)
+    axis = hand / jnp.linalg.norm(hand)
+    a, b = swivel_basis(axis)
+    elbow = ARM.frame_pose(q, 3)[1]
+    return jnp.arctan2(elbow @ b, elbow @ a)
+
+
+def configurations(draw_fraction):
+    return LOWER + np.asarray(draw_fraction) * (UPPER - LOWER)
+
+
+fractions = st.lists(st.floats(0.02, 0.98), min_size=4, max_size=4)
+
+
+@settings(max_examples=25, deadline=None)
+@given(fractions)
+def test_every_valid_sample_reaches_the_target_within_the_limits(fraction):
+    q = configurations(fraction)
+    target = fk(jnp.asarray(q))
+    solutions, valid = analytic(target, SWIVEL)
+    solutions, valid = np.asarray(solutions).reshape(-1, 4), np.asarray(valid).reshape(-1)
+    assert valid.any()
+    reached = np.asarray(fk_batch(jnp.asarray(solutions)))[valid]
+    assert np.abs(reached - np.asarray(target)).max() < ROUND_OFF
+    inside = solutions[valid]
+    assert np.all((inside >= LOWER) & (inside <= UPPER))
+
+
+#: SAA at least 9 deg from the gimbal configuration SAA = -90 deg (fraction 0.5),
+#: where only q1 + q3 is determined and the solver sets q1 = 0.
+away_from_gimbal = st.tuples(
+    st.floats(0.02, 0.98),
+    st.one_of(st.floats(0.02, 0.45), st.floats(0.55, 0.98)),
+    st.floats(0.02, 0.98),
+    st.floats(0.02, 0.98),
+)
+
+
+@settings(max_examples=25, deadline=None)
+@given(away_from_gimbal)
+def test_the_configuration_is_among_the_solutions_at_its_own_swivel_angle(fraction):
+    q = jnp.asarray(configurations(fraction))
+    solutions, valid = analytic(fk(q), swivel_angle(q)[None])
+    distances = np.linalg.norm(np.asarray(solutions[0]) - np.asarray(q), axis=-1)
+    best = int(np.argmin(distances))
+    # arccos/arctan2 of data exact to round-off: the angles agree to about
+    # eps / (sin|q4| cos q2), with |q4| >= 2.3 deg and |cos q2| >= 0.15 here.
+    assert distances[best] < 1e-10
+    assert bool(valid[0, best])
+
+
+def test_unreachable_targets_have_no_valid_sample():
+    for target in ([0.3, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, -0.201]):
+        assert not np.asarray(analytic(jnp.asarray(target), SWIVEL)[1]).any()
+
+
+def test_numerical_solutions_lie_on_the_analytic_manifold():
+    q = jnp.asarray(configurations([0.4, 0.6, 0.3, 0.5]))
+    target = ARM.fk(q)
+    seeds = jax.random.uniform(jax.random.key(0), (16, 4), minval=LOWER, maxval=UPPER)
+    solutions, residuals = numerical_inverse_kinematics(ARM, target, seeds)
+    converged = np.asarray(solutions)[np.asarray(residuals) < 1e-12]
+    assert len(converged) >= 8
+    for solution in converged:
+        at_swivel = np.asarray(analytic(target, swivel_angle(jnp.asarray(solution))[None])[0][0])
+        assert np.linalg.norm(at_swivel - solution, axis=-1).min() < 1e-8
+    # Different seeds reach different points of the manifold.
+    assert np.ptp(converged, axis=0).max() > 0.2
+
+
+def test_numerical_inverse_kinematics_on_a_7_dof_chain():
+    try:
+        path = example_robot_urdf("panda_description/urdf/panda.urdf")
+    except ModuleNotFoundError as error:
+        pytest.skip(str(error))
+    panda = load_urdf(path, tip="panda_hand", lock_branches=True)
+    lower, upper = np.asarray(panda.lower), np.asarray(panda.upper)
+    target = panda.fk(jnp.asarray(lower + 0.4 * (upper - lower)))
+    seeds = jax.random.uniform(jax.random.key(1), (8, 7), minval=lower, maxval=upper)
+    solutions, residuals = numerical_inverse_kinematics(panda, target, seeds)
+    converged = np.asarray(solutions)[np.asarray(residuals) < 1e-12]
+    assert len(converged) >= 4
+    assert np.all((converged >= lower) & (converged <= upper))
+    assert np.ptp(converged, axis=0).max() > 0.2
+
+
+def test_validation():
+    with pytest.raises(ValueError, match="hoap2_arm's structure"):
+        hoap2_inverse_kinematics(
+            eqx.tree_at(lambda c: c.axes, ARM, ARM.axes[::-1]), jnp.ones(3), SWIVEL
+        )
+    with pytest.raises(ValueError, match="4-DOF"):
+        hoap2_inverse_kinematics(get("nori_frezza_arm"), jnp.zeros(3), SWIVEL)
+    with pytest.raises(ValueError, match="position must have shape"):
+        hoap2_inverse_kinematics(ARM, jnp.zeros(2), SWIVEL)
+    with pytest.raises(ValueError, match="seeds must have shape"):
+        numerical_inverse_kinematics(ARM, jnp.zeros(3), jnp.zeros((2, 3)))
+    with pytest.raises(ValueError, match="damping"):
+        numerical_inverse_kinematics(ARM, jnp.zeros(3), jnp.zeros((2, 4)), damping=0.0)
+    with pytest.raises(TypeError, match="Chain"):
+        numerical_inverse_kinematics(object(), jnp.zeros(3), jnp.zeros((2, 4)))
