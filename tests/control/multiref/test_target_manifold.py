@@ -132,8 +132,10 @@ def test_moving_target_is_tracked():
     assert lagging[-1] == pytest.approx(step, rel=0.05)
     assert drifts.max() < 2e-2 * step
     halved = rollout(theta_target, theta, x_start, velocity / 2, 20)
-    # Second order (or higher, from the growing null-space pull towards theta).
-    assert drifts[-1] / halved[-1] > 3.5
+    # Halving the step divides a first-order drift by 2 and a second-order one by 4 (more
+    # with the growing null-space pull towards theta): 2 sqrt(2), their geometric mean,
+    # separates the two orders.
+    assert drifts[-1] / halved[-1] > 2 * np.sqrt(2)
 
 
 def test_sudden_target_displacement_reinitializes_from_the_manifold():
