@@ -7,6 +7,8 @@ hierarchy, each one `AbstractController` that `simulate` runs.
   generator `MinimumJerkReference`;
 - `MultiRate(outer, every=k)`: the outer level stepped every k plant steps, its
   reference held in between (Hersch-Billard: 20 Hz on a 1 kHz plant, k = 50);
+  `LinearInterpolation(tracker)` turns held `CommandSegment`s into a linearly
+  interpolated position stream (the robot's 1 kHz interface, section 4);
 - `hierarchy(high_level, low_level)`: Todorov-Li-Pan's high level v(y, t) on a low
   level u(v, x) with task parameters y = h(x) (`AbstractLowLevel`,
   `InverseDynamicsLowLevel`).
@@ -21,7 +23,10 @@ from .hierarchy import InverseDynamicsLowLevel as InverseDynamicsLowLevel
 from .hierarchy import hierarchy as hierarchy
 from .minimum_jerk_reference import MinimumJerkReference as MinimumJerkReference
 from .minimum_jerk_reference import MinimumJerkState as MinimumJerkState
+from .multirate import CommandSegment as CommandSegment
+from .multirate import LinearInterpolation as LinearInterpolation
 from .multirate import MultiRate as MultiRate
+from .multirate import interpolate as interpolate
 from .multirate import MultiRateState as MultiRateState
 from .reference import MotionReference as MotionReference
 from .reference import task_space_state as task_space_state

@@ -13,7 +13,8 @@ import numpy as np
 from jax import Array
 
 from ...task import Task
-from .cascade import AbstractOuterController, reference_shape
+from .cascade import AbstractInnerController, AbstractOuterController, reference_shape
+from .reference import MotionReference
 
 
 def _is_shape(leaf: Any) -> bool:
@@ -82,3 +83,58 @@ class MultiRate(AbstractOuterController):
         )
         phase = (state.phase + 1) % self.every
         return reference, MultiRateState(phase, reference, outer_state)
+
+
+class CommandSegment(eqx.Module):
+    """A joint position command held over one command period: the position moves
+    linearly from `start` to `end` (n,) [rad] between t0 and t0 + period [s]
+    (Hersch-Billard section 4: the interface computer interpolates the 20 Hz
+    commands linearly to the robot's 1 kHz position stream)."""
+
+    start: Array
+    end: Array
+    t0: Array
+    period: Array
+
+
+class LinearInterpolation(AbstractInnerController):
+    """A position tracker fed by the linear interpolation of held `CommandSegment`s.
+
+    At time t the wrapped `inner` (a joint tracker such as `JointPDTracker`) tracks
+    the `MotionReference` with position start + (end - start) s, s = (t - t0) /
+    period clipped to [0, 1], and velocity (end - start) / period while s < 1
+    (0 after), acceleration 0. Put under a `MultiRate` outer level whose commands
+    come every `period`, this is a first-order hold with one period of delay, as on
+    the robot.
+    """
+
+    inner: AbstractInnerController
+
+    def task_parameters(self, x: Array) -> Array:
+        return self.inner.task_parameters(x)
+
+    def init(self, x0: Array, task: Task) -> Any:
+        return self.inner.init(x0, task)
+
+    def check_reference(self, reference) -> None:
+        if not isinstance(reference, CommandSegment):
+            raise TypeError(
+                f"LinearInterpolation tracks CommandSegment references, got "
+                f"{type(reference).__name__}"
+            )
+        shape = reference.start.shape
+        self.inner.check_reference(
+            MotionReference(*(jax.ShapeDtypeStruct(shape, reference.start.dtype),) * 3)
+        )
+
+    def track(self, state: Any, x: Array, t: Array, reference: CommandSegment):
+        return self.inner.track(state, x, t, interpolate(reference, t))
+
+
+def interpolate(segment: CommandSegment, t: Array) -> MotionReference:
+    """The `MotionReference` of `segment` at time t [s] (see `LinearInterpolation`)."""
+    s = (t - segment.t0) / segment.period
+    slope = (segment.end - segment.start) / segment.period
+    position = segment.start + (segment.end - segment.start) * jnp.clip(s, 0.0, 1.0)
+    velocity = jnp.where(s < 1.0, slope, 0.0)
+    return MotionReference(position, velocity, jnp.zeros_like(position))
