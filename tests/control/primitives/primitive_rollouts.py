@@ -9,6 +9,10 @@ to the next saved time with the control at every instant (`planned_control`: no
 sample-and-hold, no re-planning inside an interval). With the jump times among the
 saved times, each movement is the continuous-time law it is, integrated to the
 reference's tolerance.
+
+What the tests' error bound needs is enforced here: each interval takes at most
+`MAX_STEPS` solver steps (diffrax raises beyond), and every saved state lies in the
+ball |x|_inf <= `state_bound` (`eqx.error_if` raises otherwise).
 """
 
 from __future__ import annotations
@@ -24,16 +28,21 @@ def _planned_control(controller, state, x, t):
     return controller.planned_control(state, x, t)
 
 
-def planned_reference(controller, plant, x0, task, dt, samples: int):
+#: Solver steps allowed per interval between saved times (diffrax raises beyond).
+MAX_STEPS = 16
+
+
+def planned_reference(controller, plant, x0, task, dt, samples: int, *, state_bound: float):
     """States (samples + 1, nx) of `plant` under the primitive `controller` from x0 at
     t = 0 for the task, at the times k dt [s], k = 0, ..., samples.
 
     `init` plans at t = 0; at each k dt, `follow` re-plans if the task's segment has
     switched, and the plan is integrated to (k + 1) dt by the reference. Every switch
     time in (0, samples dt] must be a multiple of dt, the re-planning being at the saved
-    times: another raises (eqx.error_if, inside jit too). Pure and jittable (dt and the
-    task may be traced); the control law is passed as a pytree (eqx.Partial), so one
-    compilation of the solver serves every interval.
+    times: another raises (eqx.error_if, inside jit too), as do an interval needing more
+    than `MAX_STEPS` solver steps and a saved state with |x|_inf > state_bound. Pure and
+    jittable (dt and the task may be traced); the control law is passed as a pytree
+    (eqx.Partial), so one compilation of the solver serves every interval.
     """
     times = jnp.arange(samples + 1) * dt
     switches = task.switch_times
@@ -48,9 +57,12 @@ def planned_reference(controller, plant, x0, task, dt, samples: int):
         t, t_next = bounds
         state = controller.follow(state, x, t)
         law = eqx.Partial(_planned_control, controller, state)
-        x = closed_loop_reference(plant, law, x, t_next, t0=t)
+        x = closed_loop_reference(plant, law, x, t_next, t0=t, max_steps=MAX_STEPS)
         return (x, state), x
 
     carry = (x0, controller.init(x0, task))
     _, states = jax.lax.scan(interval, carry, (times[:-1], times[1:]))
-    return jnp.concatenate([x0[None], states])
+    states = jnp.concatenate([x0[None], states])
+    return eqx.error_if(
+        states, jnp.max(jnp.abs(states)) > state_bound, "a state left the stated bound"
+    )

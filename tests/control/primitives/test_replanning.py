@@ -46,13 +46,15 @@ JUMP = SAMPLES // 2  # the target jumps at mid-movement, a saved time
 HORIZON = JUMP + SAMPLES  # the rollout ends when the re-planned movement does
 STEPS = 128  # `simulate`'s steps per movement, dt = 2^-8 s, in the test through it
 ROUND_OFF = 1e-12  # [rad, rad/s]: the same arithmetic (bit-identical seen)
-# [rad, rad/s] or [m, m/s]: the reference's error over a movement, at most its steps
-# (< 50 over the SAMPLES intervals; 16 to 31 seen) times the per-step tolerance
-# 1e-12 (1 + |x|) in the RMS norm (a component: sqrt(nx) = 2 times it), |x| < 4.2 on the
-# jump runs, times the error growth along the flow (< 5): 3e-9 (2e-15 to 2e-14
-# measured). At t_jump + T only the re-planned movement's error is left: the plan starts
-# from the state the reference reached at the jump, whatever its error.
-REFERENCE = 3e-9
+# [rad, rad/s] or [m, m/s]: the reference's error over a rollout, at most its steps
+# (HORIZON = 12 intervals of at most MAX_STEPS = 16 steps: 192, enforced by
+# planned_reference) times the per-step tolerance 1e-12 (1 + |x|) in the RMS norm (a
+# component: sqrt(nx) = 2 times it), |x|_inf <= STATE_BOUND (enforced), times the error
+# growth along the flow (< 5): 192 x 1e-12 x 17 x 2 x 5 = 3.3e-8. At t_jump + T only the
+# re-planned movement's error is left: the plan starts from the state the reference
+# reached at the jump.
+STATE_BOUND = 16.0
+REFERENCE = 3.3e-8
 GAIN = np.hstack([-100.0 * np.eye(2), -20.0 * np.eye(2)])  # G = [-Kp I, -Kd I], eq. (26)
 
 ARM = plants.get("nori_frezza_arm")
@@ -170,7 +172,7 @@ def _tasks(case: Case) -> dict[str, Task]:
 
 def _rollout(pair, x0, task, dt):
     controller, plant = pair
-    return planned_reference(controller, plant, x0, task, dt, HORIZON)
+    return planned_reference(controller, plant, x0, task, dt, HORIZON, state_bound=STATE_BOUND)
 
 
 def _case_runs(run, name: str):

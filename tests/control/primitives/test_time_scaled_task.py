@@ -45,10 +45,12 @@ TARGETS = {  # z_f = [y_f, y'_f] [m, m/s] of the Table 1 arm, inside its workspa
     "moving": np.array([-0.05, 0.55, 0.1, -0.1]),
 }
 # [m, m/s] (z) or [rad, rad/s] (x): the reference's error over a movement, at most its
-# steps (< 50 over the SAMPLES intervals; 36 to 42 seen) times the per-step tolerance
-# 1e-12 (1 + |x|) in the RMS norm (a component: sqrt(nx) <= 2.5 times it), |x| < 3.1,
-# times the error growth along the flow and into z (< 5): 3e-9 (4e-15 to 9e-14 measured).
-REFERENCE = 3e-9
+# steps (SAMPLES = 8 intervals of at most MAX_STEPS = 16 steps: 128, enforced by
+# planned_reference) times the per-step tolerance 1e-12 (1 + |x|) in the RMS norm (a
+# component: sqrt(nx) <= 2.5 times it), |x|_inf <= STATE_BOUND (enforced), times the
+# error growth along the flow and into z (< 5): 128 x 1e-12 x 4.1 x 2.5 x 5 = 6.6e-9.
+STATE_BOUND = 3.1
+REFERENCE = 6.6e-9
 
 
 def _reach_task(z_f, duration) -> Task:
@@ -64,14 +66,18 @@ def _scaled_run(pair, x0, z_f, alpha):
     controller = TimeScaledTaskController(model, primitives, alpha)
     duration = controller.movement_time
     task = _reach_task(z_f, duration)
-    return planned_reference(controller, plant, x0, task, duration / SAMPLES, SAMPLES)
+    return planned_reference(
+        controller, plant, x0, task, duration / SAMPLES, SAMPLES, state_bound=STATE_BOUND
+    )
 
 
 def _unscaled_run(pair, x0, z_f):
     """States (SAMPLES + 1, nx) under section 6.1.2's `TaskPrimitiveController` (a
     `PrimitiveSet` of 2p + 1 primitives, independent code) toward z_f in T."""
     plant, controller = pair
-    return planned_reference(controller, plant, x0, _reach_task(z_f, T), T / SAMPLES, SAMPLES)
+    return planned_reference(
+        controller, plant, x0, _reach_task(z_f, T), T / SAMPLES, SAMPLES, state_bound=STATE_BOUND
+    )
 
 
 @pytest.fixture(scope="module")
@@ -179,7 +185,9 @@ def test_a_redundant_chain_reaches_with_null_space_damping(fast_jit):
     def run(pair, x0, z_f):
         controller, plant = pair
         task = _reach_task(z_f, duration)
-        return planned_reference(controller, plant, x0, task, duration / SAMPLES, SAMPLES)
+        return planned_reference(
+            controller, plant, x0, task, duration / SAMPLES, SAMPLES, state_bound=STATE_BOUND
+        )
 
     states = np.asarray(fast_jit(run)((controller, PLANAR3), x0, z_f))
     z_T = np.asarray(_output_state(PLANAR3, jnp.asarray(states[-1:])))[0]

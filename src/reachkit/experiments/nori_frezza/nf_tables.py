@@ -259,8 +259,8 @@ class NFTables(Experiment):
 
     def _eq59(self, primitive_set, times: np.ndarray, nominal: np.ndarray) -> Result:
         """Eq. (59) as printed, e^{AT} z0 + sum_k lambda_k I_k(z0, t), I_k = z^k - e^{At} z0,
-        beside the superposition (61) sum_k lambda_k z^k (Prop. 3), from the primitives'
-        trajectories z^k(z0, t) (times, K, n) from `eq59_start`."""
+        beside the superposition (61) sum_k lambda_k z^k (Prop. 3, `PrimitiveSet.trajectory`),
+        from the primitives' trajectories z^k(z0, t) (times, K, n) from `eq59_start`."""
         z0 = np.asarray(self.eq59_start, dtype=float)
         target = jnp.asarray(self.eq59_target, dtype=float)
         lam = np.asarray(primitive_set.combinators(target))
@@ -270,7 +270,11 @@ class NFTables(Experiment):
         end = scipy.linalg.expm(A * self.movement_time) @ z0
         return {
             "eq59_printed": end + np.einsum("k,tkn->tn", lam, integrals),
-            "eq59_superposition": np.einsum("k,tkn->tn", lam, nominal),
+            "eq59_superposition": np.asarray(
+                jax.vmap(lambda t: primitive_set.trajectory(jnp.asarray(z0), t, target))(
+                    jnp.asarray(times)
+                )
+            ),
         }
 
     def _appendix_d(self) -> Result:
