@@ -17,11 +17,14 @@ errors than its own rounding (e.g. a matrix computed through a matrix exponentia
 is rank deficient up to those errors, which the caller states as `atol`.
 
 These functions act on concrete arrays (NumPy); rank decisions validate inputs at
-the public boundary, outside `jit`.
+the public boundary, outside `jit`. The small solves at the end (`spd_solve`,
+`right_inverse_apply`) are pure JAX, for the batched inner loops.
 """
 
 from __future__ import annotations
 
+import jax.numpy as jnp
+import jax.scipy.linalg as jsl
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -73,3 +76,66 @@ def numerical_rank(matrix: ArrayLike) -> int:
     if A.size == 0:
         return 0
     return singular_value_rank(np.linalg.svd(A, compute_uv=False), A.shape)
+
+
+# ------------------------------------------------------------------ small solves
+
+#: The largest k for which `spd_solve` unrolls its factorization (k^3 / 6 operations).
+UNROLL_MAX = 6
+
+
+def spd_solve(matrix, rhs):
+    """x = A^-1 b for a symmetric positive definite A (..., k, k) and b (..., k).
+
+    For k <= `UNROLL_MAX` the Cholesky factorization A = L L^T and the two triangular
+    solves are unrolled into k^3 / 6 + k^2 elementwise operations on the entries
+    (Golub & Van Loan, Matrix Computations, 4th ed., algorithm 4.2.1; backward
+    stable, |E| <= c k eps |A|). Why not `jax.scipy.linalg.cho_solve`: under `vmap`
+    on CPU a batch of tiny factorizations lowers to one LAPACK call per matrix,
+    whereas the unrolled form vectorizes across the batch (benchmarks/multiref.py:
+    several times faster for the 3 x 3 systems of Hersch-Billard's eqs. 14 and 27).
+    Larger k falls back to `cho_solve`. Pure JAX; NaN where A is not positive
+    definite (no check: callers guarantee it).
+    """
+    k = matrix.shape[-1]
+    if k > UNROLL_MAX:
+        return jsl.cho_solve(jsl.cho_factor(matrix), rhs[..., None])[..., 0]
+    a = [[matrix[..., i, j] for j in range(k)] for i in range(k)]
+    factor = [[None] * k for _ in range(k)]
+    for j in range(k):
+        pivot = a[j][j] - sum(factor[j][p] ** 2 for p in range(j))
+        factor[j][j] = jnp.sqrt(pivot)
+        for i in range(j + 1, k):
+            dot = sum(factor[i][p] * factor[j][p] for p in range(j))
+            factor[i][j] = (a[i][j] - dot) / factor[j][j]
+    y = []
+    for i in range(k):
+        y.append((rhs[..., i] - sum(factor[i][p] * y[p] for p in range(i))) / factor[i][i])
+    x = [None] * k
+    for i in reversed(range(k)):
+        x[i] = (y[i] - sum(factor[p][i] * x[p] for p in range(i + 1, k))) / factor[i][i]
+    return jnp.stack(x, axis=-1)
+
+
+def right_inverse_apply(jacobian, rhs, *, solution: bool = True):
+    """J^+ r for J (..., m, n) of full row rank m <= n and r (..., m): the minimum-norm
+    solution of J x = r, computed as J^T (J J^T + delta I)^-1 r with the unrolled
+    `spd_solve`, delta = (m + 1) eps trace(J J^T).
+
+    delta keeps the Gram matrix numerically positive definite for every J (its
+    rounding errors are below (m + 1) eps |J J^T|), so the result is finite where J
+    loses rank: in exact arithmetic the components along a singular direction s are
+    damped to s / (s^2 + delta) <= 1 / (2 sqrt(delta)) instead of the cutoff
+    pseudo-inverse's 0, but where s is exactly 0 the rounding of J^T y leaves a
+    component of order |r| / |J| (callers avoid that case, as `box_constrained_step`
+    does with fewer free columns than rows); at full rank it
+    differs from J^T (J J^T)^-1 r by a relative delta / sigma_min^2 <= (m + 1) m eps
+    cond(J)^2, the order of the Gram matrix's own rounding. With solution=False it
+    returns the multiplier y = (J J^T + delta I)^-1 r (..., m) instead (x = J^T y).
+    """
+    m = jacobian.shape[-2]
+    gram = jacobian @ jnp.swapaxes(jacobian, -1, -2)
+    delta = (m + 1) * np.finfo(float).eps * jnp.trace(gram, axis1=-2, axis2=-1)
+    gram = gram + delta[..., None, None] * jnp.eye(m)
+    dual = spd_solve(gram, rhs)
+    return jnp.einsum("...mn,...m->...n", jacobian, dual) if solution else dual

@@ -2,9 +2,15 @@
 
 Every function is pure ``jax.numpy``: it jits, and a batch is ``jax.vmap(fn)``.
 The measures of a sampled force field (`fields`: direction change, angle to the
-convergence point, its Jacobian there) work on NumPy arrays.
+convergence point, its Jacobian there) work on NumPy arrays. The convergence
+analysis of the multi-referential controller (`convergence`: batched reaches, failure
+classification, eq. (36) residuals) returns NumPy arrays.
 """
 
+from .convergence import ConvergenceResult as ConvergenceResult
+from .convergence import convergence_sweep as convergence_sweep
+from .convergence import random_problems as random_problems
+from .convergence import spurious_fixed_point_residual as spurious_fixed_point_residual
 from .fields import angle_to_convergence_point as angle_to_convergence_point
 from .fields import centre_jacobian as centre_jacobian
 from .fields import field_over_grid as field_over_grid

@@ -15,6 +15,7 @@ rest before and after a reach).
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import jax
@@ -125,31 +126,37 @@ def _path_length(positions: Array) -> Array:
     return jnp.sum(_norm(jnp.diff(positions, axis=0)))
 
 
-def straightness(positions: ArrayLike) -> Array:
+def straightness(positions: ArrayLike, *, to: str = "segment") -> Array:
     """Largest deviation from the straight segment, relative to the segment's length.
 
     ``max_k dist(y_k, [y_0, y_N]) / |y_N - y_0|``, the distance being to the closed
-    segment between the first and last samples (not to the infinite line). 0 for a
-    straight path, 0.5 for a semicircle. Invariant under rotation, translation and
-    scaling of the path. A path that ends where it started has no segment: the
-    result is ``inf``, or 0 if the path never moved.
+    segment between the first and last samples (``to="segment"``), or to the
+    infinite line through them (``to="line"``: the lateral deviation only, blind to
+    an overshoot along the line past either end). 0 for a straight path, 0.5 for a
+    semicircle. Invariant under rotation, translation and scaling of the path. A
+    path that ends where it started has no segment: the result is ``inf``, or 0 if
+    the path never moved.
 
     Args:
         positions: ``(steps+1, d)`` trajectory.
+        to: ``"segment"`` or ``"line"``.
 
     Returns:
         Dimensionless scalar >= 0.
     """
-    return _straightness(_check_positions(positions, 1))
+    if to not in ("segment", "line"):
+        raise ValueError(f"to must be 'segment' or 'line', got {to!r}")
+    return _straightness(_check_positions(positions, 1), to == "segment")
 
 
-@jax.jit
-def _straightness(positions: Array) -> Array:
+@functools.partial(jax.jit, static_argnums=1)
+def _straightness(positions: Array, segment: bool) -> Array:
     start, chord = positions[0], positions[-1] - positions[0]
     length_squared = jnp.sum(chord**2)
     has_chord = length_squared > 0
     safe_length_squared = jnp.where(has_chord, length_squared, 1.0)
-    along = jnp.clip((positions - start) @ chord / safe_length_squared, 0.0, 1.0)
+    along = (positions - start) @ chord / safe_length_squared
+    along = jnp.clip(along, 0.0, 1.0) if segment else along
     deviation = jnp.max(_norm(positions - start - along[:, None] * chord))
     ratio = deviation / jnp.sqrt(safe_length_squared)
     return jnp.where(has_chord, ratio, jnp.where(deviation > 0, jnp.inf, 0.0))

@@ -10,7 +10,7 @@ from rich.table import Table
 
 import reachkit  # noqa: F401  (float64)
 
-from . import composition, dynamics, primitives
+from . import composition, dynamics, multiref, primitives
 
 
 def _us(seconds: float) -> str:
@@ -174,6 +174,70 @@ def report_composition(rows: list[composition.Row], console: Console) -> None:
     )
 
 
+def report_multiref(rows: multiref.Rows, console: Console) -> None:
+    steps = Table(
+        title=f"Multi-referential step (eqs. 19-27, hoap2_arm, hb-fig7's gamma = "
+        f"{multiref.GAMMA:g} in length unit {multiref.LENGTH_UNIT:g} m), "
+        "per trajectory-step (microseconds, float64)"
+    )
+    columns = ("batch", "steps", "reachkit", "NumPy", "ratio", "goal", "max |dtheta|", "agree")
+    for column in columns:
+        steps.add_column(column, justify="right")
+    for r in rows.steps:
+        ratio = r.jax / r.numpy
+        verdict = "met" if ratio <= multiref.GOAL_RATIO else "NOT met"
+        steps.add_row(
+            str(r.batch),
+            str(r.steps),
+            _us(r.jax),
+            _us(r.numpy),
+            f"{ratio:.3g}",
+            f"<= {multiref.GOAL_RATIO:g}: {verdict}",
+            f"{r.gap:.2g}",
+            f"{100 * r.within:.1f} %",
+        )
+    console.print(steps)
+    console.print(
+        "reachkit: vmapped jitted MultiReferential.advance in a lax.scan block; NumPy: the "
+        "same step vectorized (NumpyMultiref); max |dtheta|: their largest difference of "
+        "theta, theta_T after the block; agree: trajectories within their round-off bound "
+        "(the others: e.g. eq. 27's active set fixed two joints, a rank-deficient solve set by "
+        "round-off); float32 not timed (Vite casts to float64)"
+    )
+    s = rows.sweep
+    sweep = Table(
+        title=f"hb-fig7 sweep: {s.trajectories:,} trajectories, reached when "
+        f"|K(theta) - x_T| < {1e3 * s.tol:g} mm within {s.max_steps:,} steps"
+    )
+    for column in ("quantity", "value"):
+        sweep.add_column(column, justify="right")
+    goal = multiref.GOAL_SECONDS
+    verdict = "met" if s.projected <= goal else "NOT met"
+    for name, value in (
+        ("initial states (theta_T sampled), s", f"{s.initial:.3g}"),
+        ("converge (blocks, compaction, re-sampling), s", f"{s.converge:.3g}"),
+        ("reached", f"{100 * s.reached:.2f} %"),
+        ("trajectory-steps taken (sum of steps to reach)", f"{s.trajectory_steps:,}"),
+        ("converge per trajectory-step taken (us)", _us(s.per_trajectory_step)),
+        ("per 1,000,000 trajectories (s, extrapolated)", f"{s.per_million:.4g}"),
+        (
+            f"{multiref.GOAL_TRAJECTORIES:,} x {s.max_steps:,} steps, one gamma (s)",
+            f"{s.projected:.4g} (goal {goal:g}: {verdict})",
+        ),
+    ):
+        sweep.add_row(name, value)
+    console.print(sweep)
+    profile = Table(
+        title=f"Parts of a step, each vmapped and jitted alone, batch {rows.profile_batch} "
+        "(microseconds per trajectory)"
+    )
+    for column in ("part", "time"):
+        profile.add_column(column, justify="right")
+    for name, seconds in rows.profile.items():
+        profile.add_row(name, _us(seconds))
+    console.print(profile)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="reachkit bench", description=__doc__)
     parser.add_argument("--quick", action="store_true", help="fewer chain sizes, smaller batches")
@@ -182,4 +246,5 @@ def main(argv: list[str] | None = None) -> int:
     report_dynamics(dynamics.measure(quick=args.quick), console)
     report_primitives(primitives.measure(quick=args.quick), console)
     report_composition(composition.measure(quick=args.quick), console)
+    report_multiref(multiref.measure(quick=args.quick), console)
     return 0

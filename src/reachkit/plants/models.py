@@ -95,7 +95,7 @@ HOAP2_LOWER_DEG = np.array([-90.0, -180.0, -90.0, -115.0])
 HOAP2_UPPER_DEG = np.array([150.0, 0.0, 90.0, 0.0])
 
 
-def hoap2_arm() -> Chain:
+def hoap2_arm(armature: float = 0.0) -> Chain:
     """The 4-DOF right arm of the Fujitsu HOAP-2 humanoid (Hersch-Billard section 4).
 
     Joints in the seed's order: SFE (shoulder flexion-extension, about y), SAA
@@ -116,9 +116,20 @@ def hoap2_arm() -> Chain:
     gimbal configuration SAA = -90 deg (SFE and SHR axes aligned): use the model
     kinematically there (`KinematicPlant`), as Hersch-Billard do. Gravity
     (0, 0, -9.81) m/s^2.
+
+    `armature` [kg m^2] >= 0, for dynamic use (our addition; the seed and the simulator
+    give no rotor data): a rotor at the shoulder, an isotropic inertia armature I on
+    the SAA link carried by a 1 g mass at the joint centre (every shoulder axis passes
+    through it, so neither gravity nor the hand's motion sees the mass). The SAA
+    link turns with SFE and SAA about orthogonal axes, so this adds armature to M's
+    SFE and SAA diagonal entries, the reflected inertia of their motors; with
+    armature > 0, M(q) is regular at SAA = -90 deg. 0 (default): the kinematic model.
     """
+    if not (np.ndim(armature) == 0 and 0 <= float(armature) < np.inf):
+        raise ValueError(f"armature must be a finite inertia >= 0 [kg m^2], got {armature!r}")
     unit = np.eye(3)
     radius = 0.02
+    rotor_mass = 1e-3 if armature > 0 else 0.0
 
     def cylinder(mass: float, length: float) -> np.ndarray:
         transverse = mass * (3 * radius**2 + length**2) / 12
@@ -129,10 +140,15 @@ def hoap2_arm() -> Chain:
         np.stack([unit[1], unit[2], unit[0], unit[1]]),
         np.tile(np.eye(3), (4, 1, 1)),
         [[0, 0, 0], [0, 0, 0], [0, 0, 0], [0.101, 0, 0]],
-        [0.0, 0.0, 0.218, 0.168],
+        [0.0, rotor_mass, 0.218, 0.168],
         [[0, 0, 0], [0, 0, 0], [0.068, 0, 0], [0.046, 0, 0]],
         np.stack(
-            [np.zeros((3, 3)), np.zeros((3, 3)), cylinder(0.218, 0.101), cylinder(0.168, 0.100)]
+            [
+                np.zeros((3, 3)),
+                float(armature) * unit,
+                cylinder(0.218, 0.101),
+                cylinder(0.168, 0.100),
+            ]
         ),
         tip_translation=[0.100, 0.0, 0.0],
         lower=np.deg2rad(HOAP2_LOWER_DEG),

@@ -261,3 +261,36 @@ def test_invalid_arguments_raise():
         vite.field(np.zeros(3), np.zeros(1))
     with pytest.raises(ValueError, match="steps"):
         vite.rollout(np.zeros(1), np.zeros(1), np.zeros(1), -1)
+
+
+@pytest.mark.parametrize(("alpha", "beta"), [(0.08, 0.03), (0.5, 1.0), (2.0, 0.9)])
+def test_continuous_overshoot_and_peak_time_against_scipy(alpha, beta):
+    """The first overshoot of eq. (3) from rest and its time, against SciPy's DOP853 on
+    Vite.field (rtol 1e-12): the minimum of e(t) = r(t) - r_T over the first half
+    period after pi / omega_d is attained at the predicted time and depth."""
+    from scipy.integrate import solve_ivp
+
+    vite = Vite(alpha, beta)
+    t_peak = float(vite.continuous_peak_time())
+    field = jax.jit(lambda y: vite.field(y, jnp.zeros(1)))
+    solution = solve_ivp(
+        lambda t, y: np.asarray(field(jnp.asarray(y))),
+        (0.0, 2 * t_peak),
+        [1.0, 0.0],
+        method="DOP853",
+        rtol=1e-12,
+        atol=1e-14,
+        dense_output=True,
+    )
+    times = np.linspace(0.5 * t_peak, 1.5 * t_peak, 20001)
+    error = solution.sol(times)[0]
+    # The dense output's error is of the order of the tolerance; the grid resolves the
+    # peak's time to half a spacing (t_peak / 20000) and its depth to second order in it.
+    assert -error.min() == pytest.approx(float(vite.continuous_overshoot()), abs=1e-9)
+    assert times[error.argmin()] == pytest.approx(t_peak, abs=t_peak / 20000)
+
+
+def test_no_continuous_overshoot_when_alpha_is_at_least_4_beta():
+    assert float(Vite(0.4, 0.1).continuous_overshoot()) == 0.0
+    assert np.isnan(float(Vite(0.4, 0.1).continuous_peak_time()))
+    assert float(Vite(0.5, 0.1).continuous_overshoot()) == 0.0

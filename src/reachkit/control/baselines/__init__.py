@@ -8,3 +8,4 @@ from .feedback_linearization import io_linearization as io_linearization
 from .feedback_linearization import state_linearizing_torque as state_linearizing_torque
 from .open_loop import ConstantControl as ConstantControl
 from .pd import JointPD as JointPD
+from .resolved_rate import ResolvedRate as ResolvedRate

@@ -26,7 +26,7 @@ from .minimum_jerk_reference import MinimumJerkState as MinimumJerkState
 from .multirate import CommandSegment as CommandSegment
 from .multirate import LinearInterpolation as LinearInterpolation
 from .multirate import MultiRate as MultiRate
-from .multirate import interpolate as interpolate
 from .multirate import MultiRateState as MultiRateState
+from .multirate import interpolate as interpolate
 from .reference import MotionReference as MotionReference
 from .reference import task_space_state as task_space_state

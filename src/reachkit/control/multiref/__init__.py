@@ -5,8 +5,7 @@ dynamical systems, one on the joint angles theta and one on the end-effector
 position x, kept coherent (x = K(theta)) by a weighted projection; target
 redundancy, joint-limit avoidance and robustness to singularities.
 
-Seed map (what exists so far; the controller that composes them, the experiments
-and the benchmark are still to come, issue 9):
+Seed map (the experiments are in `reachkit.experiments.hersch_billard`):
 
 - Eq. (3), the VITE model (section 2.2.1), continuous form:
   `reachkit.control.multiref.vite.Vite.acceleration`, `reachkit.control.multiref.vite.Vite.field`;
@@ -37,17 +36,54 @@ and the benchmark are still to come, issue 9):
   the closest sample `reachkit.control.multiref.target_manifold.initial_target`,
   eqs. (18)/(27) `reachkit.control.multiref.target_manifold.update_target_configuration`,
   and the drift guard `reachkit.control.multiref.target_manifold.guarded_target_update`.
+- Eqs. (19)-(27), the controller of section 3.5 (two coherent VITEs, theta_T on the
+  target manifold): `reachkit.control.multiref.controller.MultiReferential`, its state
+  `reachkit.control.multiref.controller.MultirefState`, one step
+  `reachkit.control.multiref.controller.MultiReferential.step` =
+  `reachkit.control.multiref.controller.MultiReferential.retarget` (section 3.4's
+  re-initialization on drift or a target displacement: locally
+  `reachkit.control.multiref.controller.MultiReferential.project` by
+  `reachkit.control.multiref.target_manifold.project_to_manifold`, globally
+  `reachkit.control.multiref.controller.MultiReferential.resample`) then
+  `reachkit.control.multiref.controller.MultiReferential.advance` (eqs. 19-27, with
+  eq. (27) kept inside the joint box:
+  `reachkit.control.multiref.target_manifold.box_constrained_target_update`);
+  `reachkit.control.multiref.controller.MultiReferential.rollout`,
+  `reachkit.control.multiref.controller.MultiReferential.reach`.
+- Section 3.3's weights in a length unit (W_x^-1 = I and gamma in rad^2 per unit^2):
+  `reachkit.control.multiref.controller.MultiReferential.length_unit`,
+  `reachkit.control.multiref.controller.MultiReferential.weights`.
+- Section 3.8, the slowly decaying gamma:
+  `reachkit.control.multiref.controller.MultiReferential.gamma_decay`.
+- Section 3.9, the default inputs (last target, current configuration, rest):
+  `reachkit.control.multiref.controller.MultiReferential.default_target`.
+- Sections 3.9 and 4, online use at a 20 Hz command rate interpolated to 1 kHz:
+  `reachkit.control.multiref.planner.MultirefPlanner` (in a cascade with
+  `reachkit.control.compose.LinearInterpolation`), and the streaming API
+  `reachkit.control.multiref.planner.CommandStream`.
+- Sections 3.7 and 5.3, the Moore-Penrose resolved-rate baseline:
+  `reachkit.control.baselines.resolved_rate.ResolvedRate`.
+- Sections 3.8 and 5.1, convergence and spurious attractors (eqs. 33-36):
+  `reachkit.analysis.convergence.convergence_sweep`,
+  `reachkit.analysis.convergence.spurious_fixed_point_residual`,
+  `reachkit.analysis.convergence.rest_residual_bound`.
 """
 
 from .coherence import coherence as coherence
 from .coherence import jm_sharp as jm_sharp
+from .controller import MultiReferential as MultiReferential
+from .controller import MultirefState as MultirefState
+from .planner import CommandStream as CommandStream
+from .planner import MultirefPlanner as MultirefPlanner
 from .target_manifold import GuardedUpdate as GuardedUpdate
 from .target_manifold import TargetManifold as TargetManifold
 from .target_manifold import analytic_manifold as analytic_manifold
+from .target_manifold import box_constrained_target_update as box_constrained_target_update
 from .target_manifold import closest_sample as closest_sample
 from .target_manifold import guarded_target_update as guarded_target_update
 from .target_manifold import initial_target as initial_target
 from .target_manifold import numerical_manifold as numerical_manifold
+from .target_manifold import project_to_manifold as project_to_manifold
 from .target_manifold import target_velocity as target_velocity
 from .target_manifold import update_target_configuration as update_target_configuration
 from .vite import Vite as Vite

@@ -27,6 +27,7 @@ import numpy as np
 from jax import Array
 from jax.typing import ArrayLike
 
+from ..._linalg import spd_solve
 from ..._validate import check_finite, check_positive, check_shape, is_concrete
 
 
@@ -70,7 +71,8 @@ def coherence(
     form="eq13": theta_dot = J_n^#^-1 (W_theta theta_dot_d + J^T W_x x_dot_d), with
     J_n^# = W_theta + J^T W_x J (eq. 30), defined only for finite weights (every
     entry of w_theta_inv and w_x_inv > 0; J_n^# is then positive definite for any J).
-    The two agree wherever both are defined. Both solve by Cholesky.
+    The two agree wherever both are defined. Both solve by Cholesky (eq. 14's
+    m x m system unrolled, `reachkit._linalg.spd_solve`).
 
     Args:
         jacobian: J (m, n) of the kinematic function at the current configuration
@@ -107,7 +109,7 @@ def _eq14(J, theta_dot_d, x_dot_d, w_theta_inv, w_x_inv) -> Array:
             f"or J diag(w_theta_inv) J^T of full rank); got eigenvalues "
             f"{np.linalg.eigvalsh(np.asarray(gram)).tolist()}"
         )
-    multiplier = jsl.cho_solve(jsl.cho_factor(gram), x_dot_d - J @ theta_dot_d)
+    multiplier = spd_solve(gram, x_dot_d - J @ theta_dot_d)
     return theta_dot_d + w_theta_inv * (J.T @ multiplier)
 
 

@@ -21,9 +21,13 @@ coordinates x / length_unit (the projection is equivariant under that scaling).
 
 Joint stops. theta is clipped to the joint box after eq. (25) (the robot's
 mechanical limits), and the clipped joints' velocity is the displacement they
-really made; with eq. (28)'s modulation the clip never acts (the weight ratio
-vanishes at the limits and the joint VITE does not overshoot into them), without
-it the limits are hit (Table 1).
+really made. Eq. (28)'s modulation makes the control purely angular only at a limit
+itself: near it the ratio is about gamma pi^2 s^2 (s the distance to the limit as a
+fraction of the range), so at a small ratio the joint VITE keeps the joint inside,
+while at a large gamma the Cartesian VITE can still carry a joint onto its stop
+(and the seed's VITE defaults overshoot slightly, `Vite.overshoots`). Without the
+modulation the limits are hit (Table 1); `MultirefState.clipped` reports every step
+at which a stop acted.
 """
 
 from __future__ import annotations
@@ -37,12 +41,26 @@ from jax import Array, lax
 from ..._validate import check_finite, check_positive, check_shape, is_concrete
 from ...plants.chain import Chain
 from .coherence import coherence
-from .target_manifold import TargetManifold, closest_sample, update_target_configuration
+from .target_manifold import (
+    TargetManifold,
+    box_constrained_target_update,
+    closest_sample,
+    project_to_manifold,
+)
 from .vite import Vite
 from .weights import inverse_joint_weights
 
-#: Drift |K(theta_T) - x_T| [m] above which theta_T is re-sampled from the manifold.
+#: Drift |K(theta_T) - x_T| [m] above which theta_T is put back on the manifold.
 DRIFT_TOL = 1e-6
+
+#: Drift [m] up to which theta_T is projected back onto the manifold (Gauss-Newton)
+#: rather than re-sampled: a few percent of a human-sized arm's reach, where one
+#: Newton step's second-order error (drift^2 times K's curvature over sigma_min(J_T)^2)
+#: is far below the drift itself.
+PROJECTION_RADIUS = 0.01
+
+#: The fraction of each joint's range that theta_T keeps from the joint limits.
+TARGET_MARGIN = 0.01
 
 #: Default-input policies when the target is lost (section 3.9).
 DEFAULT_INPUTS = ("last", "current", "rest")
@@ -92,7 +110,12 @@ class MultiReferential(eqx.Module):
         gamma_decay: gamma is multiplied by it each step (section 3.8); 1: constant.
         joint_limit_avoidance: eq. (28)'s modulation on (True) or W_theta^-1 =
             gamma base everywhere (False, "without avoidance" of Table 1).
-        drift_tol: [m] re-sample theta_T when |K(theta_T) - x_T| exceeds it.
+        drift_tol: [m] the largest drift |K(theta_T) - x_T| kept (`retarget`).
+        projection_radius: [m] drifts up to it are projected back, larger re-sampled.
+        target_margin: theta_T moves (eq. 27, projections) inside the joint box shrunk
+            by this fraction of each range: section 3.6's argument (the joint VITE does
+            not leave a convex box toward a target inside it) needs theta_T strictly
+            inside, and the closest point of Theta_T to theta may lie outside the box.
         rest: (n,) [rad] the rest posture of the "rest" default input.
 
     `init` and `step` are pure and jittable, vmap over states and targets, and
@@ -107,18 +130,21 @@ class MultiReferential(eqx.Module):
     gamma_decay: Array = eqx.field(default=1.0, converter=_scalar)
     joint_limit_avoidance: bool = eqx.field(default=True, static=True)
     drift_tol: float = eqx.field(default=DRIFT_TOL, static=True)
+    projection_radius: float = eqx.field(default=PROJECTION_RADIUS, static=True)
+    target_margin: float = eqx.field(default=TARGET_MARGIN, static=True)
     rest: Array | None = None
 
     def __post_init__(self):
+        if not isinstance(self.manifold, TargetManifold):
+            raise TypeError(f"manifold must be a TargetManifold, got {type(self.manifold)}")
         n = self.manifold.chain.nq
         base = np.ones(n) if self.base is None else self.base
         rest = (self.lower + self.upper) / 2 if self.rest is None else self.rest
-        object.__setattr__(self, "base", jnp.broadcast_to(jnp.asarray(base, jnp.float64), (n,)))
+        base = jnp.asarray(base, jnp.float64)
+        object.__setattr__(self, "base", jnp.broadcast_to(base, (n,)) if base.ndim == 0 else base)
         object.__setattr__(self, "rest", jnp.asarray(rest, jnp.float64))
 
     def __check_init__(self):
-        if not isinstance(self.manifold, TargetManifold):
-            raise TypeError(f"manifold must be a TargetManifold, got {type(self.manifold)}")
         if not isinstance(self.vite, Vite):
             raise TypeError(f"vite must be a Vite, got {type(self.vite).__name__}")
         chain = self.chain
@@ -141,6 +167,12 @@ class MultiReferential(eqx.Module):
         check_shape("rest", self.rest, (chain.nq,))
         check_finite("rest", self.rest)
         check_positive("drift_tol", self.drift_tol)
+        if not 0 <= self.target_margin < 0.5:
+            raise ValueError(f"target_margin must be in [0, 0.5), got {self.target_margin!r}")
+        if not self.projection_radius >= self.drift_tol:
+            raise ValueError(
+                f"projection_radius must be >= drift_tol, got {self.projection_radius!r}"
+            )
 
     # ------------------------------------------------------------ kinematics
 
@@ -155,6 +187,12 @@ class MultiReferential(eqx.Module):
     @property
     def upper(self) -> Array:
         return self.manifold.chain.upper
+
+    @property
+    def target_box(self) -> tuple[Array, Array]:
+        """(lower, upper) (n,) each [rad]: the box theta_T moves in (`target_margin`)."""
+        margin = self.target_margin * (self.upper - self.lower)
+        return self.lower + margin, self.upper - margin
 
     def output(self, theta: Array) -> Array:
         """x = K(theta) (m,) [m], eq. (26)."""
@@ -202,30 +240,58 @@ class MultiReferential(eqx.Module):
             jnp.zeros((), jnp.int32),
         )
 
-    def retarget(self, state: MultirefState, x_target: Array) -> MultirefState:
-        """theta_T for x_target (m,) [m]: kept if it lies within `drift_tol` of the target
-        manifold, else re-sampled closest to theta (a sudden target displacement, or
-        eq. (27)'s drift; section 3.4). Sampling runs under `lax.cond` only when needed
-        (under vmap the condition becomes a select and both branches run: a batch
-        calls `retarget` once per block of steps, see `advance`)."""
-        drift = jnp.linalg.norm(self.output(state.theta_target) - x_target)
-        needed = drift > self.drift_tol
+    def drift(self, state: MultirefState, x_target: Array) -> Array:
+        """|K(theta_T) - x_target| [m]: how far theta_T is off the target manifold."""
+        return jnp.linalg.norm(self.output(state.theta_target) - x_target)
 
-        def resample(_):
-            return closest_sample(*self.manifold.sample(x_target), state.theta)
-
-        theta_target, found = lax.cond(
-            needed, resample, lambda _: (state.theta_target, state.found), operand=None
+    def project(self, state: MultirefState, x_target: Array) -> MultirefState:
+        """The local re-initialization: where drift_tol < drift <= projection_radius,
+        theta_T is moved back onto the manifold of x_target (m,) [m] by
+        `project_to_manifold` (two Gauss-Newton steps, clipped to the box); elsewhere it
+        is kept; `reinitialized` is cleared. Cheap and branch-free, so a batch runs it
+        on every row."""
+        drift = self.drift(state, x_target)
+        near = (drift > self.drift_tol) & (drift <= self.projection_radius)
+        projected = project_to_manifold(
+            self.chain, state.theta_target, x_target, box=self.target_box
         )
+        theta_target = jnp.where(near, projected, state.theta_target)
+        return eqx.tree_at(
+            lambda s: (s.theta_target, s.x_target, s.reinitialized),
+            state,
+            (theta_target, x_target, jnp.zeros((), bool)),
+        )
+
+    def resample(self, state: MultirefState, x_target: Array) -> MultirefState:
+        """The global re-initialization (section 3.4): theta_T the manifold sample of
+        x_target (m,) [m] closest to theta; `found` False when no sample is valid."""
+        theta_target, found = closest_sample(*self.manifold.sample(x_target), state.theta)
         return eqx.tree_at(
             lambda s: (s.theta_target, s.x_target, s.found, s.reinitialized),
             state,
-            (theta_target, x_target, found, needed),
+            (theta_target, x_target, found, jnp.ones((), bool)),
+        )
+
+    def retarget(self, state: MultirefState, x_target: Array) -> MultirefState:
+        """theta_T for x_target (m,) [m], kept within `drift_tol` of the target manifold:
+        `project` (a small drift: eq. (27)'s second-order error, or a clip at the box),
+        then `resample` where the drift is still above drift_tol (a sudden target
+        displacement beyond projection_radius, or a projection that did not converge).
+        Sampling runs under `lax.cond` only when needed; under vmap the condition
+        becomes a select and every row samples, so a batch calls `project` and
+        `resample` itself on the rows that need it (`reachkit.analysis.convergence`)."""
+        state = self.project(state, x_target)
+        return lax.cond(
+            self.drift(state, x_target) > self.drift_tol,
+            lambda state: self.resample(state, x_target),
+            lambda state: state,
+            state,
         )
 
     def advance(self, state: MultirefState, x_target: Array, xd_target: Array) -> MultirefState:
         """One step of eqs. (19)-(27) toward x_target (m,) [m] moving at xd_target (m,)
-        [m/step], without re-sampling theta_T: eq. (27) is clipped to the joint box.
+        [m/step], without re-sampling theta_T: eq. (27) kept inside the joint box
+        (`box_constrained_target_update`: eq. (27) itself while its step stays inside).
 
         theta_T after the step lies on the manifold of x_target + tau xd_target to
         first order (eq. 16); its drift is checked by the next `retarget`.
@@ -241,12 +307,8 @@ class MultiReferential(eqx.Module):
         theta_next = jnp.clip(theta + tau * theta_dot, self.lower, self.upper)
         clipped = jnp.any(theta_next != theta + tau * theta_dot)
         theta_dot = (theta_next - theta) / tau
-        theta_target = jnp.clip(
-            update_target_configuration(
-                chain, state.theta_target, theta_next, x_target, xd_target, tau
-            ),
-            self.lower,
-            self.upper,
+        theta_target = box_constrained_target_update(
+            chain, state.theta_target, theta_next, x_target, xd_target, tau, self.target_box
         )
         return MultirefState(
             theta_next,

@@ -36,7 +36,7 @@ from ..._validate import check_finite, check_positive, check_shape
 from ...task import Task
 from ..compose.cascade import AbstractOuterController
 from ..compose.multirate import CommandSegment
-from .controller import DEFAULT_INPUTS, MultiReferential, MultirefState
+from .controller import DEFAULT_INPUTS, MultirefState
 
 #: The seed's command rate [s] (20 Hz, section 4) and steps per command (Fig. 10: a
 #: step is about 7 ms).
@@ -133,7 +133,9 @@ class CommandStream:
         if not isinstance(planner, MultirefPlanner):
             raise TypeError(f"planner must be a MultirefPlanner, got {type(planner).__name__}")
         if default_input not in DEFAULT_INPUTS:
-            raise ValueError(f"default_input must be one of {DEFAULT_INPUTS}, got {default_input!r}")
+            raise ValueError(
+                f"default_input must be one of {DEFAULT_INPUTS}, got {default_input!r}"
+            )
         self.planner = planner
         self.default_input = default_input
         self.compilations = 0

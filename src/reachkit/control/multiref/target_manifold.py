@@ -29,7 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array, lax
 
-from ..._linalg import rank_rtol
+from ..._linalg import right_inverse_apply
 from ..._validate import check_finite, check_positive, check_shape
 from ...plants.chain import Chain
 from ...plants.inverse_kinematics import (
@@ -139,8 +139,8 @@ def target_velocity(chain: Chain, theta_target, theta, x_target, xd_target, tau)
 
         tau thetad_T = (J_T^+ J_T - I)(theta_T - theta)
                        + J_T^+ (tau xd_T + x_T - K(theta_T)),
-    J_T = dK/dtheta at theta_T (ny, nq), J_T^+ = J_T^T (J_T J_T^T)^{-1} (a
-    pseudo-inverse with cutoff `rank_rtol`, equal to it at full row rank). The
+    J_T = dK/dtheta at theta_T (ny, nq), J_T^+ = J_T^T (J_T J_T^T)^{-1}
+    (`reachkit._linalg.right_inverse_apply`: finite where J_T loses rank). The
     minimizer of eqs. (15)-(16): the step closest to theta that moves K(theta_T)
     by tau xd_T + (x_T - K(theta_T)) to first order.
 
@@ -213,11 +213,115 @@ def guarded_target_update(
 
 
 def _target_velocity(chain, theta_target, theta, x_target, xd_target, tau):
+    """Eq. (18) in the form of its derivation's last line, one right-inverse solve:
+    J_T^+ (J_T (theta_T - theta) + tau xd_T + x_T - K(theta_T)) - (theta_T - theta)."""
     jac = chain.output_jacobian(theta_target)
-    pinv = jnp.linalg.pinv(jac, rtol=rank_rtol(jac.shape))
-    null = pinv @ jac - jnp.eye(chain.nq)
+    offset = theta_target - theta
     correction = tau * xd_target + x_target - _output(chain, theta_target)
-    return null @ (theta_target - theta) + pinv @ correction
+    return right_inverse_apply(jac, jac @ offset + correction) - offset
+
+
+def box_constrained_step(jacobian, offset, correction, lower_step, upper_step, passes=None):
+    """The step d (n,) minimizing |offset + d|^2 u.c. J d = correction and
+    lower_step <= d <= upper_step, by an active-set method with a fixed number of passes.
+
+    Without the box the minimizer is J^+ (J offset + correction) - offset (eq. 18's
+    derivation). Each pass solves for the free joints with the fixed joints' columns of
+    J removed and their motion moved to the right-hand side (y = (J_f J_f^T)^-1 (J_f
+    offset_f + correction - J_F d_F), d_f = J_f^T y - offset_f), then changes the active
+    set by one joint: the free joint whose step leaves the box farthest is fixed at the
+    bound it crossed (while more than m joints are free); if none is, the fixed joint
+    whose KKT multiplier has the wrong sign by most is released (the reduced gradient
+    g = offset + d - J^T y points into the box: g > 0 at an upper bound, g < 0 at a
+    lower one). A pass that changes
+    nothing leaves the exact minimizer; `passes` (static, default 2 n) bounds the work,
+    and the step is clipped to the box at the end, so it never leaves it. Without a
+    step-length rule the method can cycle: it is exact where the minimizer holds at
+    most one joint at a bound (tested against an enumeration of the QP's faces), and
+    not always where it holds more (the step is then inside the box but suboptimal or
+    off eq. 16, and the drift guard corrects theta_T).
+    jacobian (m, n), offset (n,), correction (m,), bounds (n,). Pure JAX, branch-free.
+    """
+    n = offset.shape[-1]
+    passes = 2 * n if passes is None else passes
+
+    def solve(fixed, value):
+        free = jacobian * ~fixed
+        moved = jnp.where(fixed, 0.0, offset)
+        rhs = free @ moved + correction - jacobian @ value
+        dual = right_inverse_apply(free, rhs, solution=False)
+        return jnp.where(fixed, value, free.T @ dual - moved), dual
+
+    fixed = jnp.zeros(offset.shape, bool)
+    value = jnp.zeros_like(offset)
+    step, dual = solve(fixed, value)
+    for _ in range(passes):
+        excess = jnp.where(fixed, 0.0, jnp.maximum(step - upper_step, lower_step - step))
+        gradient = offset + step - jacobian.T @ dual
+        wrong = jnp.where(fixed, jnp.where(value >= upper_step, gradient, -gradient), 0.0)
+        # At least m joints stay free (J_f J_f^T regular): where the box leaves fewer,
+        # eq. 16 has no solution inside it, the final clip leaves a drift and the drift
+        # guard (`MultiReferential.retarget`) puts theta_T back on the manifold.
+        room = jnp.sum(~fixed) > jacobian.shape[0]
+        add, drop = (jnp.max(excess) > 0) & room, jnp.max(wrong) > 0
+        add_one = jax.nn.one_hot(jnp.argmax(excess), n, dtype=bool) & add
+        drop_one = jax.nn.one_hot(jnp.argmax(wrong), n, dtype=bool) & ~add & drop
+        value = jnp.where(add_one, jnp.clip(step, lower_step, upper_step), value)
+        fixed = (fixed | add_one) & ~drop_one
+        value = jnp.where(fixed, value, 0.0)
+        step, dual = solve(fixed, value)
+    return jnp.clip(step, lower_step, upper_step)
+
+
+def box_constrained_target_update(
+    chain: Chain, theta_target, theta, x_target, xd_target, tau, box=None
+):
+    """Eq. (27) kept inside the joint box: theta_T + d, d the step closest to theta -
+    theta_T with J_T d = tau xd_T + x_T - K(theta_T) (eq. 16) and theta_T + d in
+    [lower, upper] (`box_constrained_step`). Equal to eq. (27) when its step stays in
+    the box; otherwise the box-constrained minimizer of eq. (15), where clipping eq.
+    (27)'s step would leave theta_T off the manifold. Arguments as `target_velocity`;
+    box: (lower, upper) (nq,) each [rad], the chain's joint box by default. Pure JAX
+    (no validation: the controller's inner loop)."""
+    lower, upper = (chain.lower, chain.upper) if box is None else box
+    jac = chain.output_jacobian(theta_target)
+    correction = tau * xd_target + x_target - _output(chain, theta_target)
+    step = box_constrained_step(
+        jac,
+        theta_target - theta,
+        correction,
+        lower - theta_target,
+        upper - theta_target,
+    )
+    return jnp.clip(theta_target + step, lower, upper)
+
+
+def project_to_manifold(
+    chain: Chain, theta_target, x_target, iterations: int = 2, box=None
+) -> Array:
+    """theta_T moved onto Theta_T by Gauss-Newton steps inside the joint box:
+
+        theta_T <- theta_T + d,  d the smallest step with J_T d = x_T - K(theta_T)
+                                 and theta_T + d in the box (`box_constrained_step`),
+
+    the minimum-norm correction of the drift (eq. 16 with theta = theta_T and a static
+    target); each step squares the drift's relative size where J_T (of the free
+    joints) has full rank (the local re-initialization of section 3.4; the global one
+    samples the manifold). theta_target (nq,) [rad], x_target (ny,) [m]; `iterations`
+    static; box: (lower, upper) as in `box_constrained_target_update`. Pure JAX."""
+    lower, upper = (chain.lower, chain.upper) if box is None else box
+
+    def one(_, q):
+        step = box_constrained_step(
+            chain.output_jacobian(q),
+            jnp.zeros_like(q),
+            x_target - _output(chain, q),
+            lower - q,
+            upper - q,
+        )
+        return jnp.clip(q + step, lower, upper)
+
+    return lax.fori_loop(0, iterations, one, jnp.asarray(theta_target, dtype=float))
 
 
 def _checked(name: str, value, shape: tuple[int, ...]) -> Array:

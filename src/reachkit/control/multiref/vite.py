@@ -203,6 +203,20 @@ class Vite(eqx.Module):
         s^2 + alpha s + alpha beta). A boolean array ()."""
         return self.alpha < 4 * self.beta
 
+    def continuous_overshoot(self) -> Array:
+        """The first overshoot of eq. (3) from rest, as a fraction of the initial
+        distance: exp(-pi zeta / sqrt(1 - zeta^2)), zeta = sqrt(alpha / (4 beta)), for
+        alpha < 4 beta; 0 otherwise (no overshoot). Dimensionless ()."""
+        zeta_squared = self.alpha / (4 * self.beta)
+        ratio = jnp.sqrt(jnp.where(zeta_squared < 1, zeta_squared / (1 - zeta_squared), 1.0))
+        return jnp.where(zeta_squared < 1, jnp.exp(-jnp.pi * ratio), 0.0)
+
+    def continuous_peak_time(self) -> Array:
+        """The time of eq. (3)'s first overshoot, pi / omega_d [s], omega_d =
+        sqrt(alpha beta - alpha^2 / 4); NaN unless alpha < 4 beta."""
+        square = self.alpha * self.beta - self.alpha**2 / 4
+        return jnp.where(square > 0, jnp.pi / jnp.sqrt(jnp.where(square > 0, square, 1.0)), jnp.nan)
+
     def critical_beta(self) -> Array:
         """The beta [1/s] of critical damping of the discrete form at this alpha and
         tau, (1 - sqrt(1 - alpha tau))^2 / (alpha tau^2) (-> alpha / 4 as tau -> 0);

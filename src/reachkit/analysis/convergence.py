@@ -1,0 +1,455 @@
+"""Convergence of the multi-referential controller, Hersch-Billard sections 3.8 and 5.1.
+
+Batched reaches of `MultiReferential` from random rest configurations to random
+reachable targets, classified as reached or failed, and the fixed points where the
+failed ones stop (spurious attractors, eqs. 33-36).
+
+Convergence criterion (the seed states none): a reach succeeds when the distance
+|K(theta_t) - x_T| [m] falls below `tol` at some step t <= `max_steps`. The defaults,
+`TOL` = 1 mm and `MAX_STEPS` = 2000 steps, follow from the VITE's time constants: the
+discrete VITE's error decays per step by the spectral radius rho of
+`Vite.transition_matrix` (`decay_rate`; sqrt(1 - alpha tau) for the seed's underdamped
+alpha = 0.08, beta = 0.03), so a lone VITE from rest covers the workspace diameter
+(0.4 m for hoap2_arm) to 1 mm in about log(1 mm / 0.4 m) / log(rho) steps (`settling_steps`,
+about 150); `MAX_STEPS` allows an order of magnitude more, for the slower coupled
+system near the workspace boundary.
+
+Spurious fixed points (section 3.8). At rest (theta_dot_t = 0, x_dot_t = 0, eqs. 34-35)
+the VITE velocities (19)-(22) are theta_dot^d = tau alpha beta (theta_T - theta) and
+x_dot^d = tau alpha beta (x_T - K(theta)); eq. (13) gives theta_dot = 0 iff
+W_theta theta_dot^d + J^T W_x x_dot^d = 0 (eq. 33), i.e.
+
+    theta_T - theta = -W_theta^-1 J^T W_x (K(theta_T) - K(theta)),              (36)
+
+with J^T (n x m): the seed prints J, which is not defined for n != m.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import Array, lax
+
+from .._validate import check_finite, check_positive, check_shape
+from ..control.multiref.controller import MultiReferential, MultirefState
+from ..control.multiref.vite import Vite
+from ..plants.chain import Chain
+
+#: The default convergence distance [m].
+TOL = 1e-3
+#: The default number of steps a reach may take.
+MAX_STEPS = 2000
+#: Steps per jitted call of the sweep (the live set is compacted between calls).
+BLOCK = 25
+#: Trajectories per chunk of a sweep (the largest batch compiled).
+CHUNK = 4096
+#: Ratio of consecutive batch sizes of a sweep (chunk, chunk / 4, ...).
+LADDER = 4
+#: Floating operations' round-off allowance of `rest_residual_bound`, in units of eps
+#: (a few dozen operations, each within one eps of its operands' scale).
+ROUND_OFF = 64
+#: Smallest batch of a sweep; also the batch of the manifold re-sampling.
+MIN_BATCH = 16
+
+
+class ConvergenceResult(NamedTuple):
+    """The outcome of N reaches (NumPy arrays), n joints.
+
+    reached (N,) bool: |K(theta) - x_T| < tol within max_steps; steps (N,) int: the step
+    at which the criterion first held (max_steps if never); error (N,) [m]: the final
+    |K(theta) - x_T|; theta (N, n) [rad]: the final configuration (the one of the first
+    step within tol for a reached target); theta_target (N, n) [rad]: the final theta_T;
+    state: the final `MultirefState`s (leaves lead with N; velocities, gamma, found).
+    """
+
+    reached: np.ndarray
+    steps: np.ndarray
+    error: np.ndarray
+    theta: np.ndarray
+    theta_target: np.ndarray
+    state: MultirefState
+
+
+def decay_rate(vite: Vite) -> float:
+    """The discrete VITE's error decay per step: the spectral radius of
+    `Vite.transition_matrix` (dimensionless, < 1 for a stable VITE)."""
+    if not isinstance(vite, Vite):
+        raise TypeError(f"vite must be a Vite, got {type(vite).__name__}")
+    return float(np.abs(np.linalg.eigvals(np.asarray(vite.transition_matrix()))).max())
+
+
+def settling_steps(vite: Vite, distance: float, tol: float) -> int:
+    """Steps for the envelope distance rho^t of a lone discrete VITE to fall below tol:
+    ceil(log(tol / distance) / log(rho)), rho = `decay_rate` (distance, tol [m] > 0).
+    An estimate of the time scale, not a bound (the transient's constant is left out)."""
+    check_positive("distance", distance)
+    check_positive("tol", tol)
+    rate = decay_rate(vite)
+    if not rate < 1:
+        raise ValueError(f"the VITE must be stable (decay rate < 1), got {rate}")
+    return max(int(np.ceil(np.log(tol / distance) / np.log(rate))), 0)
+
+
+def random_problems(chain: Chain, n: int, key: Array) -> tuple[np.ndarray, np.ndarray]:
+    """n random reaching problems: starts (n, nq) [rad] uniform in the joint box, and
+    reachable targets (n, ny) [m], K of configurations drawn uniformly in the box (the
+    seed samples "starting configurations and target locations" uniformly, section 5.1;
+    uniform in the box makes every target reachable within the limits)."""
+    if not isinstance(chain, Chain):
+        raise TypeError(f"chain must be a reachkit Chain, got {type(chain).__name__}")
+    if not (isinstance(n, int | np.integer) and n >= 1):
+        raise ValueError(f"n must be a positive integer, got {n!r}")
+    lower, upper = np.asarray(chain.lower), np.asarray(chain.upper)
+    if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper))):
+        raise ValueError(f"{chain.name} needs finite joint limits to sample its joint box")
+    start_key, target_key = jax.random.split(key)
+    starts = jax.random.uniform(start_key, (n, chain.nq), minval=lower, maxval=upper)
+    configurations = jax.random.uniform(target_key, (n, chain.nq), minval=lower, maxval=upper)
+    return np.asarray(starts), np.asarray(_outputs(chain, configurations))
+
+
+@eqx.filter_jit
+def _outputs(chain: Chain, q: Array) -> Array:
+    return jax.vmap(lambda row: chain.fk(row)[jnp.asarray(chain.task_axes)])(q)
+
+
+def spurious_fixed_point_residual(
+    controller: MultiReferential, theta, theta_target, gamma
+) -> Array:
+    """The residual of eq. (36) (with J^T), (n,) [rad]:
+
+        r = theta_T - theta + W_theta^-1 J^T W_x (K(theta_T) - K(theta)),
+
+    J = J(theta) (m, n), the weights of `controller.weights(theta, gamma)` (eq. 28,
+    W_x^-1 = length_unit^2 I). r = 0 at a fixed point of the controller at rest (eqs.
+    33-35) and at the target itself; theta, theta_target (n,) [rad], gamma () the weight
+    ratio in the state (it decays with `gamma_decay`). Pure JAX; vmap for a batch.
+    """
+    theta = jnp.asarray(theta, jnp.float64)
+    theta_target = jnp.asarray(theta_target, jnp.float64)
+    w_theta_inv, w_x_inv = controller.weights(theta, gamma)
+    jacobian = controller.chain.output_jacobian(theta)
+    gap = controller.output(theta_target) - controller.output(theta)
+    return theta_target - theta + w_theta_inv * (jacobian.T @ (gap / w_x_inv))
+
+
+def rest_residual_bound(controller: MultiReferential, state: MultirefState, theta_dot_next):
+    """A bound [rad] on |eq. (36)'s residual| at `state` from its velocities.
+
+    Eqs. (19)-(23) in the form of eq. (13), with A = I + W_theta^-1 J^T W_x J and
+    theta_T, x_T held over the step, give the identity
+
+        tau alpha beta r' = A theta_dot_{t+1} - (1 - tau alpha)(theta_dot_t
+                           + W_theta^-1 J^T W_x x_dot_t),
+
+    r' the residual of eq. (36) with x_T in place of K(theta_T); with
+    r = `spurious_fixed_point_residual(controller, theta_t, theta_T, gamma_t)`,
+    |r - r'| <= |W_theta^-1 J^T W_x|_2 |K(theta_T) - x_T|, so
+    |r| <= (|A|_2 |theta_dot_{t+1}| + |1 - tau alpha| |theta_dot_t + W_theta^-1 J^T W_x
+    x_dot_t|) / (tau alpha beta) + |W_theta^-1 J^T W_x|_2 |K(theta_T) - x_T| in exact
+    arithmetic: a trajectory at rest lies near an eq. (36) point. Added: the round-off of
+    r and of the projection, `ROUND_OFF` eps |A|_2 (|theta_T - theta| + |W_theta^-1 J^T
+    W_x|_2 |K(theta_T) - K(theta)|) (its terms cancel to r; A's conditioning amplifies
+    their errors). Holds when the step's joint stops did not act. state: one state (not a batch);
+    theta_dot_next (n,) [rad/step] the velocity of the next `advance`. Pure JAX.
+    """
+    vite = controller.vite
+    w_theta_inv, w_x_inv = controller.weights(state.theta, state.gamma)
+    jacobian = controller.chain.output_jacobian(state.theta)
+    coupling = w_theta_inv[:, None] * jacobian.T / w_x_inv  # W_theta^-1 J^T W_x (n, m)
+    a = jnp.eye(controller.chain.nq) + coupling @ jacobian
+    previous = state.theta_dot + coupling @ state.x_dot
+    scale = vite.tau * vite.alpha * vite.beta
+    x_final = controller.output(state.theta_target)
+    coupling_norm, a_norm = jnp.linalg.norm(coupling, 2), jnp.linalg.norm(a, 2)
+    terms = jnp.linalg.norm(state.theta_target - state.theta) + coupling_norm * jnp.linalg.norm(
+        x_final - controller.output(state.theta)
+    )
+    velocities = a_norm * jnp.linalg.norm(theta_dot_next) + jnp.abs(
+        1 - vite.tau * vite.alpha
+    ) * jnp.linalg.norm(previous)
+    drift = coupling_norm * jnp.linalg.norm(x_final - state.x_target)
+    return velocities / scale + drift + ROUND_OFF * jnp.finfo(jnp.float64).eps * a_norm * terms
+
+
+@eqx.filter_jit
+def _rest_residuals(controller, states):
+    def one(state):
+        state = controller.retarget(state, state.x_target)
+        new = controller.advance(state, state.x_target, jnp.zeros_like(state.x_target))
+        residual = spurious_fixed_point_residual(
+            controller, state.theta, state.theta_target, state.gamma
+        )
+        bound = rest_residual_bound(controller, state, new.theta_dot)
+        return jnp.linalg.norm(residual), bound, new.clipped
+
+    return jax.vmap(one)(states)
+
+
+def rest_residuals(
+    controller: MultiReferential, states: MultirefState
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For final states (K leading, e.g. `ConvergenceResult.state` of the failures), after
+    the next step's `retarget` (the theta_T that its `advance` sees): |eq. (36)'s
+    residual| [rad], its `rest_residual_bound` [rad] from that `advance`, and whether
+    its joint stops acted (the bound does not hold then), (K,) each.
+    Computed in batches of MIN_BATCH (one compilation)."""
+    k = len(np.asarray(states.steps))
+    parts = []
+    for begin in range(0, k, MIN_BATCH):
+        index = np.arange(begin, min(begin + MIN_BATCH, k))
+        out = _rest_residuals(controller, _take(states, _padded(index, MIN_BATCH)))
+        parts.append([np.asarray(a)[: len(index)] for a in out])
+    if not parts:
+        return np.zeros(0), np.zeros(0), np.zeros(0, bool)
+    return tuple(np.concatenate(a) for a in zip(*parts, strict=True))
+
+
+# ----------------------------------------------------------------- the sweep
+
+
+@eqx.filter_jit
+def _initial(controller: MultiReferential, starts: Array, targets: Array) -> MultirefState:
+    return jax.vmap(controller.init)(starts, targets)
+
+
+def _capacities(top: int) -> tuple[int, ...]:
+    """Rows served per step: 1, 16, 256, ... below top, and top."""
+    sizes = [c for c in (LADDER**k for k in range(8)) if c < top]
+    return tuple(sizes + [top])
+
+
+def _select(rows, new, old):
+    """The batch `new` on the rows flagged (batch,) and `old` elsewhere."""
+    return jax.tree.map(
+        lambda a, b: jnp.where(rows.reshape(rows.shape + (1,) * (a.ndim - 1)), a, b), new, old
+    )
+
+
+def _apply_some(fn, states, need, capacity: int):
+    """`fn(state, state.x_target)` for up to `capacity` of the batch's rows flagged by
+    `need` (the first ones); returns (states, served) with served (batch,) bool the rows
+    it was applied to."""
+    n = need.shape[0]
+    index = jnp.nonzero(need, size=capacity, fill_value=n)[0]
+    rows = jax.tree.map(lambda leaf: leaf[jnp.minimum(index, n - 1)], states)
+    new = jax.vmap(fn)(rows, rows.x_target)
+    states = jax.tree.map(lambda leaf, row: leaf.at[index].set(row, mode="drop"), states, new)
+    return states, jnp.zeros(n, bool).at[index].set(True, mode="drop")
+
+
+def _apply_where_needed(fn, states, need, capacities):
+    """`_apply_some` with the smallest of `capacities` that holds every flagged row (the
+    largest when none does), chosen at run time by `lax.switch`."""
+    n = need.shape[0]
+    branches = [lambda s: (s, jnp.zeros(n, bool))] + [
+        lambda s, c=c: _apply_some(fn, s, need, c) for c in capacities
+    ]
+    which = jnp.searchsorted(jnp.asarray((0,) + capacities), jnp.sum(need))
+    return lax.switch(jnp.minimum(which, len(capacities)), branches, states)
+
+
+@eqx.filter_jit
+def _block(controller, states, tol, max_steps, block: int):
+    """`block` guarded steps (`MultiReferential.step`: `retarget`, then `advance`) of a
+    batch of states. A trajectory stops at the first state within tol (done) or at
+    max_steps. Returns (states, done)."""
+    n = states.steps.shape[0]
+    projections, samplings = _capacities(n), _capacities(max(n // 4, 1))
+
+    def error(state):
+        return jnp.linalg.norm(controller.output(state.theta) - state.x_target)
+
+    def drift(state):
+        return jnp.linalg.norm(controller.output(state.theta_target) - state.x_target)
+
+    def advance(state):
+        return controller.advance(state, state.x_target, jnp.zeros_like(state.x_target))
+
+    def one(carry, _):
+        states, done = carry
+        done = done | (jax.vmap(error)(states) < tol)
+        active = ~done & (states.steps < max_steps)
+        fresh = eqx.tree_at(lambda s: s.reinitialized, states, jnp.zeros(n, bool))
+        drifted = active & (jax.vmap(drift)(states) > controller.drift_tol)
+        projected, _ = _apply_where_needed(controller.project, fresh, drifted, projections)
+        need = active & (jax.vmap(drift)(projected) > controller.drift_tol)
+        retargeted, served = _apply_where_needed(controller.resample, projected, need, samplings)
+        move = active & (served | ~need)  # the others wait for a re-sampling slot
+        new = jax.vmap(advance)(retargeted)
+        return (_select(move, new, states), done), None
+
+    states, done = lax.scan(one, (states, jnp.zeros(n, bool)), None, length=block)[0]
+    return states, done | (jax.vmap(error)(states) < tol)
+
+
+@eqx.filter_jit
+def _errors(controller, theta, x_target):
+    return jnp.linalg.norm(jax.vmap(controller.output)(theta) - x_target, axis=-1)
+
+
+def _batch_size(n: int, chunk: int) -> int:
+    """The smallest of chunk, chunk / LADDER, ... (>= MIN_BATCH) that holds n."""
+    size = chunk
+    while size // LADDER >= max(n, MIN_BATCH):
+        size //= LADDER
+    return size
+
+
+def _take(tree, index):
+    return jax.tree.map(lambda leaf: jnp.asarray(np.asarray(leaf)[index]), tree)
+
+
+def _put(tree, index, values, n: int):
+    """tree with the first n rows of values written at index (NumPy leaves)."""
+
+    def put(leaf, value):
+        leaf = np.array(leaf)
+        leaf[index] = np.asarray(value)[:n]
+        return leaf
+
+    return jax.tree.map(put, tree, values)
+
+
+def _padded(index: np.ndarray, size: int) -> np.ndarray:
+    return np.concatenate([index, np.full(size - len(index), index[0])])
+
+
+def initial_states(
+    controller: MultiReferential, starts, targets, *, chunk: int = CHUNK
+) -> MultirefState:
+    """The rest states of `controller.init` for starts (N, n) [rad] and targets (N, m)
+    [m], batched (leaves lead with N, NumPy). theta_T does not depend on the weights, so
+    one batch serves every controller of the same manifold in `converge`."""
+    starts, targets = _problems(controller, starts, targets)
+    _check_chunk(chunk)
+    parts = []
+    for begin in range(0, len(starts), chunk):
+        index = np.arange(begin, min(begin + chunk, len(starts)))
+        padded = _padded(index, _batch_size(len(index), chunk))
+        states = _initial(controller, jnp.asarray(starts[padded]), jnp.asarray(targets[padded]))
+        parts.append(_take(states, np.arange(len(index))))
+    return jax.tree.map(lambda *leaves: np.concatenate(leaves), *parts)
+
+
+def converge(
+    controller: MultiReferential,
+    states: MultirefState,
+    *,
+    max_steps: int = MAX_STEPS,
+    tol: float = TOL,
+    block: int = BLOCK,
+    chunk: int = CHUNK,
+) -> ConvergenceResult:
+    """Reaches of `controller` from the rest states of `initial_states` (step 0; their
+    gamma is set to controller.gamma), classified by the criterion of the module
+    docstring. See `convergence_sweep` for the arguments."""
+    max_steps, tol, block = _criterion(max_steps, tol, block)
+    _check_chunk(chunk)
+    if np.any(np.asarray(states.steps) != 0):
+        raise ValueError("converge starts from initial states (steps == 0)")
+    n = len(np.asarray(states.steps))
+    states = eqx.tree_at(lambda s: s.gamma, states, np.full(n, float(controller.gamma)))
+    parts = []
+    for begin in range(0, n, chunk):
+        index = np.arange(begin, min(begin + chunk, n))
+        parts.append(
+            _converge_chunk(controller, _take(states, index), tol, max_steps, block, chunk)
+        )
+    return ConvergenceResult(*jax.tree.map(lambda *leaves: np.concatenate(leaves), *parts))
+
+
+def _converge_chunk(controller, states, tol, max_steps, block, chunk) -> ConvergenceResult:
+    """One chunk: blocks of steps on the live trajectories, compacted between blocks.
+
+    `MultiReferential.step` is `retarget` (`project`, then `resample` where still
+    drifted) then `advance`. Under vmap, `retarget`'s `lax.cond` runs both branches, so
+    vmapping `step` would sample the target manifold for every trajectory at every step
+    (hundreds of inverse kinematics, by far the dearest part of a step). A block
+    instead tests the drift of every trajectory (one forward kinematics), calls
+    `project` on the rows that drifted and `resample` on those still drifted, each on
+    a gathered subset of the batch (the smallest capacity of `_capacities` that holds
+    them, chosen by a batch-level `lax.switch`; re-sampling at most a quarter of the
+    batch per step: rows beyond it wait a step). Each trajectory thus goes through
+    `step`'s sequence. (Re-sampling only once per block of steps instead lets theta_T
+    stay off the manifold for up to a block, and turns some reaches that `step`
+    completes into failures.)
+    """
+    states = jax.tree.map(np.asarray, states)
+    n = len(states.steps)
+    done = np.zeros(n, bool)
+    live = np.arange(n)
+    while live.size:
+        padded = _padded(live, _batch_size(live.size, chunk))
+        new, new_done = _block(
+            controller, _take(states, padded), jnp.asarray(tol), jnp.asarray(max_steps), block
+        )
+        states = _put(states, live, new, live.size)
+        done[live] = np.asarray(new_done)[: live.size]
+        live = live[~done[live] & (states.steps[live] < max_steps)]
+    return ConvergenceResult(
+        done,
+        np.where(done, states.steps, max_steps).astype(int),
+        np.asarray(_errors(controller, states.theta, states.x_target)),
+        states.theta,
+        states.theta_target,
+        states,
+    )
+
+
+def convergence_sweep(
+    controller: MultiReferential,
+    starts,
+    targets,
+    *,
+    max_steps: int,
+    tol: float,
+    block: int = BLOCK,
+    chunk: int = CHUNK,
+) -> ConvergenceResult:
+    """Reaches of `controller` from rest at starts (N, n) [rad] to targets (N, m) [m]:
+    reached when |K(theta) - x_T| < tol [m] within max_steps steps (module docstring).
+
+    Each chunk of `chunk` trajectories runs `block` steps of `MultiReferential.step`
+    (`advance` vmapped, `retarget` only on the rows whose theta_T drifted, see
+    `_converge_chunk`) per jitted `lax.scan` call; between calls the trajectories that
+    met the criterion or ran out of steps are dropped, and the live ones are padded to
+    one of the batch sizes chunk, chunk / 4, ... (>= 16), so a sweep compiles a few
+    functions and a converged trajectory stops costing time. The result is `step`'s, and
+    the same inputs give the same numbers. Raises ValueError/TypeError for wrong shapes,
+    non-finite inputs or non-positive sizes.
+    """
+    states = initial_states(controller, starts, targets, chunk=chunk)
+    return converge(controller, states, max_steps=max_steps, tol=tol, block=block, chunk=chunk)
+
+
+def _problems(controller, starts, targets) -> tuple[np.ndarray, np.ndarray]:
+    if not isinstance(controller, MultiReferential):
+        raise TypeError(f"controller must be a MultiReferential, got {type(controller).__name__}")
+    chain = controller.chain
+    starts, targets = np.asarray(starts, float), np.asarray(targets, float)
+    check_shape("starts", starts, (None, chain.nq))
+    check_shape("targets", targets, (starts.shape[0], chain.ny))
+    if starts.shape[0] == 0:
+        raise ValueError("starts must hold at least one configuration, got none")
+    check_finite("starts", starts)
+    check_finite("targets", targets)
+    return starts, targets
+
+
+def _criterion(max_steps, tol, block) -> tuple[int, float, int]:
+    for name, value in (("max_steps", max_steps), ("block", block)):
+        if not (isinstance(value, int | np.integer) and value >= 1):
+            raise ValueError(f"{name} must be a positive integer, got {value!r}")
+    if not (np.ndim(tol) == 0 and np.isfinite(tol) and tol > 0):
+        raise ValueError(f"tol must be a positive finite distance [m], got {tol!r}")
+    return int(max_steps), float(tol), int(block)
+
+
+def _check_chunk(chunk) -> None:
+    if not (isinstance(chunk, int | np.integer) and chunk >= MIN_BATCH):
+        raise ValueError(f"chunk must be an integer >= {MIN_BATCH}, got {chunk!r}")

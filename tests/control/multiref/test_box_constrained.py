@@ -1,0 +1,374 @@
+"""theta_T kept on the target manifold inside the joint box (Hersch-Billard 3.4, eq. 27):
+`box_constrained_step` against an exact solve of its QP by enumerating active sets;
+`box_constrained_target_update` on the HOAP-2 arm against eq. (27) and clipping;
+`project_to_manifold`'s quadratic convergence; `MultiReferential.project`,
+`resample` and `retarget`.
+
+Bounds used below. K is the arm's hand position, a chain of revolute joints with
+unit axes: its second partials a_i x (a_j x (p - o_j)) have norm <= |p - o_j| <= L =
+0.201 m (upper arm + forearm), so Taylor's remainder |K(q + d) - K(q) - J d| <=
+L |d|_1^2 / 2 <= L n |d|^2 / 2.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from reachkit.control.multiref import analytic_manifold
+from reachkit.control.multiref.controller import MultiReferential
+from reachkit.control.multiref.target_manifold import (
+    box_constrained_step,
+    box_constrained_target_update,
+    project_to_manifold,
+    update_target_configuration,
+)
+from reachkit.plants import get
+
+EPS = np.finfo(float).eps
+ARM = get("hoap2_arm")
+LOWER, UPPER = np.asarray(ARM.lower), np.asarray(ARM.upper)
+#: The reach of the arm [m]: the curvature bound of K (module docstring).
+REACH = 0.201
+N = ARM.nq
+TAU = 1.0
+
+# One jitted function per use, shared by the tests (one compile each).
+STEP = jax.jit(jax.vmap(box_constrained_step))
+FK = jax.jit(jax.vmap(lambda q: ARM.fk(q)))
+JACOBIAN = jax.jit(jax.vmap(ARM.output_jacobian))
+BOX_UPDATE = jax.jit(
+    jax.vmap(lambda tt, t, x, xd: box_constrained_target_update(ARM, tt, t, x, xd, TAU))
+)
+EQ27 = jax.jit(jax.vmap(lambda tt, t, x, xd: update_target_configuration(ARM, tt, t, x, xd, TAU)))
+#: One Gauss-Newton iteration (the default two are two calls: a fori_loop).
+PROJECT = jax.jit(jax.vmap(lambda q, x: project_to_manifold(ARM, q, x, iterations=1)))
+#: The rows of every batched hoap2 call (one shape, one compile).
+ROWS = 64
+
+
+def inside(rng, shape, low=0.1, high=0.9):
+    return LOWER + rng.uniform(low, high, (*shape, N)) * (UPPER - LOWER)
+
+
+def normal_equation_bound(jacobian, scale):
+    """The round-off of a right-inverse solve (tests/test_linalg_small_solves.py):
+    2 ((m + 1) m + n + m (3m + 1)) eps cond(J)^2 times the size of the result."""
+    m, n = jacobian.shape[-2:]
+    cond = np.linalg.cond(jacobian)
+    return 2 * ((m + 1) * m + n + m * (3 * m + 1)) * EPS * cond**2 * scale
+
+
+def scale(offset, step):
+    """The size a step's round-off is relative to: the right-inverse part J^+ (...) =
+    offset + step and the offset subtracted from it."""
+    return np.linalg.norm(offset + step) + np.linalg.norm(offset)
+
+
+# ------------------------------------------------------------ box_constrained_step
+
+
+def exact_qp(jacobian, offset, correction, lower, upper):
+    """min |offset + d|^2 u.c. J d = correction, lower <= d <= upper, exactly: the
+    objective is strictly convex, so the minimizer is the best feasible point among the
+    equality-constrained minimizers of every face (each joint free, at its lower or at
+    its upper bound; 3^n faces), each in closed form. Returns (d, active (n,): -1 at
+    the lower bound, 1 at the upper, 0 free) or None when the QP is infeasible."""
+    best = None
+    for face in itertools.product((0, 1, 2), repeat=len(offset)):
+        face = np.asarray(face)
+        fixed = face > 0
+        d = np.where(face == 1, lower, np.where(face == 2, upper, 0.0))
+        free = jacobian[:, ~fixed]
+        if free.shape[1]:
+            rhs = correction - jacobian[:, fixed] @ d[fixed]
+            d[~fixed] = np.linalg.pinv(free) @ (free @ offset[~fixed] + rhs) - offset[~fixed]
+        if np.linalg.norm(jacobian @ d - correction) > 1e-9 * (1 + np.linalg.norm(correction)):
+            continue
+        if np.any(d < lower - 1e-12) or np.any(d > upper + 1e-12):
+            continue
+        cost = np.sum((offset + d) ** 2)
+        if best is None or cost < best[0]:
+            best = (cost, d, np.where(face == 2, 1, -fixed.astype(int)))
+    return None if best is None else best[1:]
+
+
+def random_qps(seed, count, m=2, n=4, width=(0.05, 1.5)):
+    """count random cases (J (m, n), offset (n,), correction (m,), lower, upper)."""
+    rng = np.random.default_rng(seed)
+    return (
+        rng.standard_normal((count, m, n)),
+        rng.standard_normal((count, n)),
+        0.3 * rng.standard_normal((count, m)),
+        -rng.uniform(*width, (count, n)),
+        rng.uniform(*width, (count, n)),
+    )
+
+
+def unconstrained(jacobian, offset, correction):
+    """Eq. (18)'s derivation: J^+ (J offset + correction) - offset (batched)."""
+    rhs = np.einsum("bmn,bn->bm", jacobian, offset) + correction
+    return np.einsum("bnm,bm->bn", np.linalg.pinv(jacobian), rhs) - offset
+
+
+#: Random QPs (m = 2, n = 4) with bounds of 0.05-1.5: about half leave the box.
+QPS = random_qps(1, 300)
+
+
+def test_step_inside_the_box_is_eq18():
+    jacobian, offset, correction, lower, upper = random_qps(0, len(QPS[0]), width=(50, 60))
+    d = np.asarray(STEP(jacobian, offset, correction, lower, upper))
+    expected = unconstrained(jacobian, offset, correction)
+    assert np.all((expected > lower) & (expected < upper))
+    for i in range(len(d)):
+        bound = normal_equation_bound(jacobian[i], scale(offset[i], expected[i]))
+        assert np.linalg.norm(d[i] - expected[i]) <= bound
+
+
+@pytest.fixture(scope="module")
+def qp_cases():
+    """(case, its step, the exact minimizer, its active set, the bounds the
+    unconstrained step crosses (-1 lower, 1 upper, 0 none)) for the feasible QPS."""
+    steps = np.asarray(STEP(*QPS))
+    free_steps = unconstrained(*QPS[:3])
+    cases = []
+    for i in range(len(steps)):
+        case = tuple(a[i] for a in QPS)
+        exact = exact_qp(*case)
+        if exact is not None:
+            leaves = (free_steps[i] > case[4]).astype(int) - (free_steps[i] < case[3])
+            cases.append((case, steps[i], *exact, leaves))
+    return cases
+
+
+def test_step_stays_in_the_box_with_fixed_joints_at_a_bound(qp_cases):
+    """Always inside the box (the final clip); the joints the result holds at a bound
+    are fixed, and where the other columns of J have rank m the equality J d =
+    correction holds to the right-inverse round-off."""
+    held = 0
+    for (jacobian, offset, correction, lower, upper), d, *_ in qp_cases:
+        assert np.all((d >= lower) & (d <= upper))
+        fixed = (d == lower) | (d == upper)
+        free = jacobian[:, ~fixed]
+        if np.linalg.matrix_rank(free) == len(correction):
+            held += 1
+            # The residual of the free solve J^+ rhs, rhs = J offset + correction - ...
+            size = np.linalg.norm(jacobian, 2) * scale(offset, d) + np.linalg.norm(correction)
+            assert np.linalg.norm(jacobian @ d - correction) <= normal_equation_bound(free, size)
+    assert held >= len(qp_cases) // 2
+
+
+def test_step_is_the_qp_minimizer_when_the_passes_find_the_active_set(qp_cases):
+    """Where the unconstrained step leaves the box exactly at the minimizer's active
+    bounds, the first pass solves the minimizer's face and the result is the minimizer.
+    Tolerance: both solve the same face's equality-constrained problem, each to the
+    right-inverse round-off of its free columns."""
+    checked = 0
+    for (jacobian, offset, *_), d, exact, active, leaves in qp_cases:
+        if np.array_equal(active, leaves):
+            checked += active.any()
+            free = jacobian[:, active == 0] if np.any(active == 0) else jacobian
+            bound = normal_equation_bound(free, scale(offset, exact))
+            assert np.linalg.norm(d - exact) <= bound
+    assert checked >= len(qp_cases) // 4
+
+
+def test_step_is_the_qp_minimizer_with_at_most_one_active_bound(qp_cases):
+    """The active-set passes (fixing the farthest crossed joint, releasing a fixed joint
+    with a multiplier of the wrong sign) find the minimizer's face whenever the
+    minimizer holds at most one joint at a bound, whatever bounds the unconstrained
+    step crosses: equal to the exact minimizer to the right-inverse round-off of the
+    face's free columns. (With more active bounds the passes can cycle: see the
+    function's docstring.)"""
+    checked = 0
+    for (jacobian, offset, *_), d, exact, active, _ in qp_cases:
+        if np.count_nonzero(active) <= 1:
+            checked += 1
+            free = jacobian[:, active == 0] if np.any(active == 0) else jacobian
+            bound = normal_equation_bound(free, scale(offset, exact))
+            assert np.linalg.norm(d - exact) <= bound
+    assert checked >= len(qp_cases) // 2
+
+
+# ------------------------------------------------------------ eq. (27) in the box
+
+
+def test_box_update_is_eq27_while_its_step_stays_inside():
+    """Both solve the same right-inverse problem (the box version's passes fix nothing
+    here), in different orders of operations: equal to its round-off."""
+    rng = np.random.default_rng(2)
+    theta_target, theta = inside(rng, (ROWS,), 0.3, 0.7), inside(rng, (ROWS,), 0.3, 0.7)
+    x_target = np.asarray(FK(theta_target)) + 0.005 * rng.standard_normal((ROWS, 3))
+    xd = 0.002 * rng.standard_normal((ROWS, 3))
+    box = np.asarray(BOX_UPDATE(theta_target, theta, x_target, xd))
+    eq27 = np.asarray(EQ27(theta_target, theta, x_target, xd))
+    assert np.all((eq27 > LOWER) & (eq27 < UPPER))
+    jacobians = np.asarray(JACOBIAN(theta_target))
+    for i in range(ROWS):
+        size = scale(theta_target[i] - theta[i], eq27[i] - theta_target[i])
+        assert np.linalg.norm(box[i] - eq27[i]) <= normal_equation_bound(jacobians[i], size)
+
+
+def near_limit_cases(seed, distance, step):
+    """ROWS cases of theta_T on the box's face (one joint `distance` rad inside a
+    limit, x_T = K(theta_T), static target) and theta within about `step` rad of it;
+    returns them, eq. (27)'s result and which rows it leaves the box on."""
+    rng = np.random.default_rng(seed)
+    theta_target = inside(rng, (ROWS,))
+    joint = rng.integers(0, N, ROWS)
+    at_upper = rng.random(ROWS) < 0.5
+    theta_target[np.arange(ROWS), joint] = np.where(
+        at_upper, UPPER[joint] - distance, LOWER[joint] + distance
+    )
+    theta = np.clip(theta_target + step * rng.standard_normal((ROWS, N)), LOWER, UPPER)
+    x_target, xd = np.asarray(FK(theta_target)), np.zeros((ROWS, 3))
+    eq27 = np.asarray(EQ27(theta_target, theta, x_target, xd))
+    leaves = np.any((eq27 < LOWER) | (eq27 > UPPER), axis=1)
+    assert leaves.sum() >= ROWS // 8
+    return theta_target, theta, x_target, xd, eq27, leaves
+
+
+def test_box_update_stays_inside_and_beats_clipping_eq27_to_first_order():
+    """Where eq. (27)'s step d leaves the box: the constrained step satisfies J_T d =
+    0 (a static target on the manifold), so its drift is Taylor's remainder <= L
+    |d|_1^2 / 2 (second order) plus fk's round-off (a few eps L); clipping eq. (27)'s
+    result moves K by J_T times the clipped part (first order), a larger drift at these
+    small steps."""
+    theta_target, theta, x_target, xd, eq27, leaves = near_limit_cases(3, 1e-4, 0.01)
+    box = np.asarray(BOX_UPDATE(theta_target, theta, x_target, xd))
+    assert np.all((box >= LOWER) & (box <= UPPER))
+    drift_box = drift(box, x_target)[leaves]
+    drift_clip = drift(np.clip(eq27, LOWER, UPPER), x_target)[leaves]
+    step = np.abs(box - theta_target).sum(axis=1)[leaves]
+    assert np.all(drift_box <= REACH * step**2 / 2 + 8 * EPS * REACH)
+    assert np.all(drift_box < drift_clip)
+
+
+def test_box_update_stays_inside_from_anywhere():
+    rng = np.random.default_rng(4)
+    theta_target, theta = inside(rng, (ROWS,), 0.0, 1.0), inside(rng, (ROWS,), 0.0, 1.0)
+    x_target = np.asarray(FK(inside(rng, (ROWS,))))
+    xd = 0.01 * rng.standard_normal((ROWS, 3))
+    box = np.asarray(BOX_UPDATE(theta_target, theta, x_target, xd))
+    assert np.all((box >= LOWER) & (box <= UPPER))
+
+
+# ------------------------------------------------------------ projection
+
+
+def drift(theta, x_target):
+    """|K(theta) - x_target| [m] of ROWS configurations."""
+    return np.linalg.norm(np.asarray(FK(theta)) - x_target, axis=-1)
+
+
+def test_projection_converges_quadratically_inside_the_box():
+    """From theta* + e (drift r_0 from 1e-5 to 1e-2 m): one Gauss-Newton step d solves
+    J d = -r (minimum norm, |d| <= r_0 / sigma_min(J)), so r_1 <= L |d|_1^2 / 2 <=
+    (L n / (2 sigma_min^2)) r_0^2, plus fk's round-off (a few eps L); the second step
+    squares again, with sigma_min at the first step's result."""
+    rng = np.random.default_rng(5)
+    scales = np.repeat(np.logspace(-5, -2, 4), ROWS // 4)
+    star = inside(rng, (ROWS,), 0.2, 0.8)
+    x_target = np.asarray(FK(star))
+    direction = rng.standard_normal(star.shape)
+    moved = np.einsum("bmn,bn->bm", np.asarray(JACOBIAN(star)), direction)
+    start = star + scales[:, None] * direction / np.linalg.norm(moved, axis=1)[:, None]
+    one = np.asarray(PROJECT(start, x_target))
+    two = np.asarray(PROJECT(one, x_target))
+    r0, r1, r2 = (drift(theta, x_target) for theta in (start, one, two))
+    roundoff = 8 * EPS * REACH
+    for before, after, theta in ((r0, r1, start), (r1, r2, one)):
+        sigma = np.linalg.svd(np.asarray(JACOBIAN(theta)), compute_uv=False)[:, -1]
+        assert np.all(after <= REACH * N / (2 * sigma**2) * before**2 + roundoff)
+    # Two steps from a drift up to 1 mm end below the controller's drift_tol.
+    assert np.all(r2[scales <= 1e-3] <= CONTROLLER.drift_tol)
+    for theta in (one, two):
+        assert np.all((theta >= LOWER) & (theta <= UPPER))
+
+
+def test_projection_stays_in_the_box_at_a_limit():
+    theta_target, _, x_target, *_ = near_limit_cases(6, 1e-4, 0.01)
+    rng = np.random.default_rng(7)
+    start = np.clip(theta_target + 1e-2 * rng.standard_normal(theta_target.shape), LOWER, UPPER)
+    projected = np.asarray(PROJECT(np.asarray(PROJECT(start, x_target)), x_target))
+    assert np.all((projected >= LOWER) & (projected <= UPPER))
+    assert np.all(drift(projected, x_target) < drift(start, x_target))
+
+
+# ------------------------------------------------------------ the controller
+
+CONTROLLER = MultiReferential(analytic_manifold(ARM))
+_INIT = eqx.filter_jit(lambda c, theta, x: c.init(theta, x))
+
+
+@eqx.filter_jit
+def _all_three(controller, state, x_target):
+    """(drift before, then (state, drift) after project, resample and retarget): one
+    compile for the three."""
+    after = (
+        controller.project(state, x_target),
+        controller.resample(state, x_target),
+        controller.retarget(state, x_target),
+    )
+    return controller.drift(state, x_target), [(s, controller.drift(s, x_target)) for s in after]
+
+
+def output(theta):
+    return np.asarray(FK(np.broadcast_to(theta, (ROWS, N))))[0]
+
+
+@pytest.fixture(scope="module")
+def start():
+    rng = np.random.default_rng(8)
+    theta0, reach = inside(rng, (), 0.3, 0.7), inside(rng, (), 0.3, 0.7)
+    x_target = jnp.asarray(output(reach))
+    state = _INIT(CONTROLLER, jnp.asarray(theta0), x_target)
+    assert bool(state.found)
+    return state, x_target
+
+
+def test_project_keeps_small_and_large_drifts_and_fixes_those_in_between(start):
+    state, x_target = start
+    tol, radius = CONTROLLER.drift_tol, CONTROLLER.projection_radius
+    jacobian = np.asarray(JACOBIAN(np.broadcast_to(state.theta_target, (ROWS, N))))[0]
+    direction = np.linalg.pinv(jacobian) @ np.array([1.0, -1.0, 0.5]) / np.linalg.norm([1, 1, 0.5])
+    for size in (0.3 * tol, 1e-3, 3 * radius):
+        moved = eqx.tree_at(lambda s: s.theta_target, state, state.theta_target + size * direction)
+        before, [(projected, after), *_] = _all_three(CONTROLLER, moved, x_target)
+        assert not bool(projected.reinitialized)
+        if before <= tol or before > radius:
+            np.testing.assert_array_equal(projected.theta_target, moved.theta_target)
+        else:
+            assert after <= tol
+    assert before > radius  # the largest size really left the projection radius
+
+
+def test_resample_puts_theta_target_on_the_manifold(start):
+    """The closest sample to theta is the initial theta_T again (init samples for the
+    same theta and target); it lies on the manifold to fk's round-off."""
+    state, x_target = start
+    moved = eqx.tree_at(
+        lambda s: (s.theta_target, s.found), state, (state.theta, jnp.zeros((), bool))
+    )
+    _, [_, (resampled, after), _] = _all_three(CONTROLLER, moved, x_target)
+    assert bool(resampled.reinitialized) and bool(resampled.found)
+    assert float(after) <= 8 * EPS * REACH
+    np.testing.assert_array_equal(resampled.theta_target, state.theta_target)
+
+
+@pytest.mark.parametrize(("jump", "reinitialized"), [(0.05, True), (0.001, False)])
+def test_retarget_resamples_after_a_sudden_jump_and_projects_after_a_small_one(
+    start, jump, reinitialized
+):
+    state, x_target = start
+    toward = output(np.asarray(state.theta)) - np.asarray(x_target)
+    new_target = x_target + jump * toward / np.linalg.norm(toward)
+    _, [*_, (retargeted, after)] = _all_three(CONTROLLER, state, new_target)
+    assert bool(retargeted.reinitialized) == reinitialized
+    assert bool(retargeted.found)
+    assert float(after) <= CONTROLLER.drift_tol

@@ -1,0 +1,154 @@
+"""The small solves of reachkit._linalg: `spd_solve` (unrolled Cholesky, cho_solve
+above UNROLL_MAX) against NumPy on random SPD matrices, batched, under jit and vmap;
+`right_inverse_apply` against NumPy's pseudo-inverse at full row rank, its
+minimum-norm property, and its damping where J loses rank exactly."""
+
+from __future__ import annotations
+
+import jax
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from reachkit._linalg import UNROLL_MAX, right_inverse_apply, spd_solve
+
+EPS = np.finfo(float).eps
+BATCH = (3, 2)
+VMAPPED = (3, UNROLL_MAX + 1)
+
+#: One jitted function per module (one compile per shape).
+solve = jax.jit(spd_solve)
+solve_vmapped = jax.jit(jax.vmap(jax.vmap(spd_solve)))
+right_inverse = jax.jit(right_inverse_apply)
+
+seeds = st.integers(0, 2**32 - 1)
+
+
+def orthogonal(rng, k):
+    return np.linalg.qr(rng.standard_normal((k, k)))[0]
+
+
+def spd_batch(rng, k, log_cond):
+    """A (*BATCH, k, k) = Q diag(s) Q^T with s from 1 down to 10^-log_cond, and its
+    condition numbers (*BATCH,)."""
+    matrices, conds = [], []
+    for _ in range(int(np.prod(BATCH))):
+        q = orthogonal(rng, k)
+        s = np.logspace(0, -log_cond, k) if k > 1 else np.ones(1)
+        matrix = q @ np.diag(s) @ q.T
+        matrix = (matrix + matrix.T) / 2
+        matrices.append(matrix)
+        conds.append(np.linalg.cond(matrix))
+    return np.reshape(matrices, (*BATCH, k, k)), np.reshape(conds, BATCH)
+
+
+def solve_bounds(matrix, x, cond, k):
+    """Cholesky solve's backward error (Higham, Accuracy and Stability of Numerical
+    Algorithms, 2nd ed., thm. 10.4 and the normwise bound after it):
+    (A + E) x_hat = b with |E|_2 <= k (3k + 1) eps |A|_2. The residual is then below
+    that times |x| (independent of cond(A)), and the forward error below cond(A)
+    times it to first order; NumPy's LU solve of an SPD matrix obeys a bound of the
+    same form, hence the factor 2 on the difference of the two."""
+    backward = k * (3 * k + 1) * EPS
+    norm_a = np.linalg.norm(matrix, 2, axis=(-2, -1))
+    norm_x = np.linalg.norm(x, axis=-1)
+    return backward * norm_a * norm_x, 2 * backward * cond * norm_x
+
+
+#: The fallback once passed a batched rhs (..., k) to cho_solve, deprecated by JAX
+#: (to be read as a batch of 2-D right-hand sides): the warning is an error here.
+@pytest.mark.filterwarnings("error::FutureWarning")
+@settings(max_examples=10, deadline=None)
+@given(seeds, st.integers(0, 6))
+def test_spd_solve_agrees_with_numpy_for_every_size_batched_jit_and_vmap(seed, log_cond):
+    rng = np.random.default_rng(seed)
+    for k in range(1, UNROLL_MAX + 2):  # k = UNROLL_MAX + 1 takes the cho_solve fallback
+        matrix, cond = spd_batch(rng, k, log_cond)
+        rhs = rng.standard_normal((*BATCH, k))
+        expected = np.linalg.solve(matrix, rhs[..., None])[..., 0]
+        residual_bound, forward_bound = solve_bounds(matrix, expected, cond, k)
+        # vmap at one unrolled size and the fallback (the same code at every size).
+        solvers = (solve, solve_vmapped) if k in VMAPPED else (solve,)
+        for x in (solver(matrix, rhs) for solver in solvers):
+            x = np.asarray(x)
+            assert x.shape == (*BATCH, k)
+            residual = np.linalg.norm(np.einsum("...ij,...j->...i", matrix, x) - rhs, axis=-1)
+            assert np.all(residual <= residual_bound), (k, residual / residual_bound)
+            error = np.linalg.norm(x - expected, axis=-1)
+            assert np.all(error <= forward_bound), (k, error / forward_bound)
+
+
+def test_spd_solve_unbatched():
+    """A single system (k, k), (k,): the unrolled form and the fallback."""
+    rng = np.random.default_rng(1)
+    for k in VMAPPED:
+        matrix, cond = spd_batch(rng, k, 2)
+        matrix, cond, rhs = matrix[0, 0], cond[0, 0], rng.standard_normal(k)
+        x, expected = np.asarray(solve(matrix, rhs)), np.linalg.solve(matrix, rhs)
+        assert x.shape == (k,)
+        assert np.linalg.norm(x - expected) <= solve_bounds(matrix, expected, cond, k)[1]
+
+
+def full_row_rank(rng, m, n, log_cond):
+    """J = U diag(s) V^T (m, n) with singular values from 1 to 10^-log_cond."""
+    s = np.logspace(0, -log_cond, m) if m > 1 else np.ones(1)
+    return orthogonal(rng, m) @ np.diag(s) @ orthogonal(rng, n)[:m]
+
+
+#: The sizes of every right-inverse case (one compile each).
+SHAPES = ((1, 1), (1, 4), (2, 4), (3, 4), (3, 7), (4, 4))
+
+
+@settings(max_examples=10, deadline=None)
+@given(seeds, st.integers(0, 3))
+def test_right_inverse_is_the_pseudo_inverse_at_full_row_rank(seed, log_cond):
+    """x = J^T (J J^T + delta I)^-1 r against np.linalg.pinv(J) @ r.
+
+    With J = U S V^T, x = V S / (S^2 + delta) U^T r while J^+ r = V S^-1 U^T r: each
+    component differs by the relative delta / (s^2 + delta) <= delta / sigma_min^2 =
+    (m + 1) eps trace(J J^T) / sigma_min^2 <= (m + 1) m eps cond(J)^2 (trace <= m
+    sigma_max^2). Round-off adds the normal equations' error: forming J J^T costs
+    n eps |J|^2 and its Cholesky solve k (3k + 1) eps |J J^T| (k = m), both relative
+    to sigma_min^2, so a relative error <= ((m + 1) m + n + m (3m + 1)) eps cond(J)^2;
+    pinv's own (SVD, order eps cond(J)) is covered by the factor 2. The residual
+    |J x - r| obeys the same relative bound times |r|.
+    """
+    rng = np.random.default_rng(seed)
+    for m, n in SHAPES:
+        jac, rhs = full_row_rank(rng, m, n, log_cond), rng.standard_normal(m)
+        x = np.asarray(right_inverse(jac, rhs))
+        cond = np.linalg.cond(jac)
+        relative = 2 * ((m + 1) * m + n + m * (3 * m + 1)) * EPS * cond**2
+        expected = np.linalg.pinv(jac) @ rhs
+        assert np.linalg.norm(x - expected) <= relative * np.linalg.norm(expected)
+        assert np.linalg.norm(jac @ x - rhs) <= relative * np.linalg.norm(rhs)
+        # Minimum norm: x = J^T y lies in the row space of J; its component along the
+        # null space V[:, m:] is round-off of the product J^T y, |J| |y| n eps <= n eps
+        # cond(J)^2 |x| (|y| <= |r| / sigma_min^2, |x| >= |r| / sigma_max).
+        null = np.linalg.svd(jac)[2][m:]
+        assert np.linalg.norm(null @ x) <= 2 * n * EPS * cond**2 * np.linalg.norm(x)
+
+
+@settings(max_examples=30, deadline=None)
+@given(seeds)
+def test_right_inverse_is_finite_and_damped_where_j_loses_rank(seed):
+    """An exactly singular J (3, 4): integer rows with row 3 = row 1 + row 2, so J,
+    J J^T and its trace are exact in floating point. Along a singular value s the
+    result has the component s / (s^2 + delta) u^T r, and s / (s^2 + delta) <=
+    1 / (2 sqrt(delta)) (AM-GM: s^2 + delta >= 2 s sqrt(delta)); at s = 0 it is 0.
+    Hence |x| <= |r| / (2 sqrt(delta)), delta = (m + 1) eps trace(J J^T), for the
+    exact regularized solve; its round-off moves delta by a relative amount below 1
+    (the Gram matrix is exact, the Cholesky pivots err by m (3m + 1) eps |J J^T|
+    absolute, about delta), hence the margin 2."""
+    rng = np.random.default_rng(seed)
+    rows = rng.integers(-3, 4, size=(2, 4))
+    jac = np.vstack([rows, rows.sum(axis=0)]).astype(float)
+    if not np.any(jac):
+        jac[0, 0] = 1.0  # J = 0 would make delta = 0 (and x = 0/0): a single nonzero row
+        jac[2, 0] = 1.0
+    rhs = rng.standard_normal(3)
+    x = np.asarray(right_inverse(jac, rhs))
+    assert np.all(np.isfinite(x))
+    delta = 4 * EPS * np.trace(jac @ jac.T)
+    assert np.linalg.norm(x) <= 2 * np.linalg.norm(rhs) / (2 * np.sqrt(delta))
