@@ -89,6 +89,7 @@ def test_sweep_classifies_like_stepping_every_step(sweep, stepped):
     assert np.all(sweep.error[failed] >= TOL)
 
 
+@pytest.mark.slow
 def test_failed_reaches_end_on_an_eq36_fixed_point(long_sweep):
     """After LONG steps the spurious failures are at rest, and their final states satisfy
     eq. (36) with J^T to the bound of `rest_residual_bound` (the residual velocity

@@ -107,6 +107,9 @@ def test_pure_cartesian_is_the_moore_penrose_resolved_rate_law(problem, scale_th
     m, n = J.shape
     cond_j = np.linalg.cond(J)
     assume(cond_j < 1e4)
+    # J W_theta^-1 J^T must not underflow (|J| above the square root of the smallest
+    # normal float): with W_x^-1 = 0 it is the whole matrix eq. (14) inverts.
+    assume(np.abs(J).max() > 1e-150)
     pinv = np.linalg.pinv(J)
     w_theta_inv, w_x_inv = np.full(n, scale_theta), np.zeros(m)
     for desired in (np.zeros(n), thd):

@@ -351,6 +351,7 @@ def cartesian_robot() -> Chain:
     )
 
 
+@pytest.mark.slow
 def test_a_ramp_target_is_tracked_with_the_vite_lag():
     """On K(theta) = theta both VITEs see the same state (x = theta, x_T = theta_T:
     eq. (27) with J_T = I puts theta_T on x_T + tau xd_T exactly), the coherence

@@ -141,6 +141,7 @@ def test_stream_compiles_once_and_the_last_target_goes_on(trajectory):
     assert stream.compilations == 1
 
 
+@pytest.mark.slow
 def test_stream_current_holds_the_hand_where_the_target_was_lost():
     """default "current": each update aims at K(theta) of the last command, so the
     commands brake and come to rest; the hand stops short of the lost target."""
@@ -160,6 +161,7 @@ def test_stream_current_holds_the_hand_where_the_target_was_lost():
     assert stream.compilations == 1
 
 
+@pytest.mark.slow
 def test_stream_rest_reaches_the_rest_hand_position():
     stream = CommandStream(PLANNER, MEASURED, X_TARGET, default_input="rest")
     for _ in range(100):  # 700 steps

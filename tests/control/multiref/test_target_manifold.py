@@ -197,6 +197,7 @@ def panda():
     return load_urdf(path, tip="panda_hand", lock_branches=True)
 
 
+@pytest.mark.slow
 def test_numerical_manifold_on_a_7_dof_chain(panda):
     manifold = numerical_manifold(panda, 8, key=jax.random.key(2))
     target = panda.fk(panda.lower + 0.6 * (panda.upper - panda.lower))

@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 
 import reachkit.experiments.hersch_billard.hb_table1  # noqa: F401  (registers hb-table1)
 from reachkit.experiments import ExperimentConfig
@@ -90,6 +91,7 @@ def test_in_metres_the_modulation_barely_matters(arrays):
     assert not arrays["m/with/clipped"].any() and not arrays["m/without/clipped"].any()
 
 
+@pytest.mark.slow
 def test_invariants_fail_where_they_must(tmp_path):
     """gamma = 0 (pure joint control) never hits a stop, so 'joint stops act' fails; a
     target whose closest theta_T lies on the SHR limit drives SHR onto it even with
