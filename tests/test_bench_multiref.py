@@ -130,7 +130,7 @@ def test_sizes_are_validated(ctrl):
 def _rows() -> multiref.Rows:
     """Rows with made-up timings, for the report alone."""
     return multiref.Rows(
-        [multiref.StepRow(256, 20, 2e-6, 8e-6, 1e-13, 0.99)],
+        [multiref.StepRow(256, 20, 2e-6, 2, 1e-6, 8e-6, 1e-13, 0.99)],
         multiref.SweepRow(256, 2000, 1e-3, 0.5, 2.0, 50_000, 0.97),
         {"advance (eqs. 19-27)": 2e-6},
         256,
@@ -157,7 +157,7 @@ def test_measure_at_tiny_sizes():
     rows = multiref.measure(batches=(16,), steps=2, trajectories=16, chunk=16, rounds=1)
     (step,) = rows.steps
     assert (step.batch, step.steps) == (16, 2)
-    for value in (step.jax, step.numpy, rows.sweep.initial, rows.sweep.converge):
+    for value in (step.jax, step.jax_threads, step.numpy, rows.sweep.initial, rows.sweep.converge):
         assert math.isfinite(value) and value > 0
     assert 0 <= rows.sweep.reached <= 1 and rows.sweep.trajectory_steps >= 16
     assert all(math.isfinite(v) and v > 0 for v in rows.profile.values())

@@ -89,6 +89,25 @@ def test_sweep_classifies_like_stepping_every_step(sweep, stepped):
     assert np.all(sweep.error[failed] >= TOL)
 
 
+def test_results_do_not_depend_on_threads_or_batch_mates(sweep):
+    """40 reaches, the first 16 those of `sweep`, in batches of 16 (finished rows
+    replaced by queued ones): bit-identical on one thread and on two, and the first 16
+    the same as `sweep`'s, where they shared batches only with each other (to the
+    last-bit rounding of XLA's vectorized kernels, which depends on a row's place)."""
+    starts, targets = problems()
+    more = random_problems(ARM, 24, jax.random.PRNGKey(8))
+    starts, targets = np.concatenate([starts, more[0]]), np.concatenate([targets, more[1]])
+    kwargs = {"max_steps": STEPS, "tol": TOL, "block": 100, "chunk": MIN_BATCH}
+    one = convergence_sweep(CONTROLLER, starts, targets, **kwargs, workers=1)
+    two = convergence_sweep(CONTROLLER, starts, targets, **kwargs, workers=2)
+    for name in ("reached", "steps", "error", "theta", "theta_target"):
+        np.testing.assert_array_equal(getattr(one, name), getattr(two, name))
+    np.testing.assert_array_equal(one.reached[:MIN_BATCH], sweep.reached)
+    np.testing.assert_array_equal(one.steps[:MIN_BATCH], sweep.steps)
+    np.testing.assert_allclose(one.theta[:MIN_BATCH], sweep.theta, rtol=0, atol=1e-12)
+    assert one.reached[MIN_BATCH:].any() and 0 < one.steps[MIN_BATCH:].min()
+
+
 @pytest.mark.slow
 def test_failed_reaches_end_on_an_eq36_fixed_point(long_sweep):
     """After LONG steps the spurious failures are at rest, and their final states satisfy
@@ -203,3 +222,5 @@ def test_sweep_validates_its_inputs():
         convergence_sweep(CONTROLLER, np.full_like(starts, np.nan), targets, **kwargs)
     with pytest.raises(TypeError, match="MultiReferential"):
         convergence_sweep(object(), starts, targets, **kwargs)
+    with pytest.raises(ValueError, match="workers"):
+        convergence_sweep(CONTROLLER, starts, targets, **kwargs, workers=0)

@@ -26,6 +26,8 @@ with J^T (n x m): the seed prints J, which is not defined for n != m.
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from typing import NamedTuple
 
 import equinox as eqx
@@ -54,6 +56,20 @@ LADDER = 4
 ROUND_OFF = 64
 #: Smallest batch of a sweep; also the batch of the manifold re-sampling.
 MIN_BATCH = 16
+
+
+#: Streams of a sweep (`_stream`): the trajectories are split into this many, each run
+#: as its own sequence of jitted blocks. Fixed, so that the results (which depend on a
+#: trajectory's row in its batches, to round-off) do not depend on the machine.
+STREAMS = 2
+
+
+def default_workers() -> int:
+    """Threads that run a sweep's streams and chunks: the processors this process may
+    run on, at most STREAMS. XLA's CPU kernels on batches of a few thousand rows keep
+    about one core busy, so one stream per core is what fills the machine."""
+    affinity = getattr(os, "sched_getaffinity", None)
+    return min(max(len(affinity(0)) if affinity else (os.cpu_count() or 1), 1), STREAMS)
 
 
 class ConvergenceResult(NamedTuple):
@@ -231,22 +247,24 @@ def _select(rows, new, old):
 
 
 def _apply_some(fn, states, need, capacity: int):
-    """`fn(state, state.x_target)` for up to `capacity` of the batch's rows flagged by
-    `need` (the first ones); returns (states, served) with served (batch,) bool the rows
-    it was applied to."""
+    """`fn(state, state.x_target)` -> (state, flag) for up to `capacity` of the batch's
+    rows flagged by `need` (the first ones); returns (states, served, flags) with served
+    (batch,) bool the rows it was applied to and flags (batch,) their flag (False
+    elsewhere)."""
     n = need.shape[0]
     index = jnp.nonzero(need, size=capacity, fill_value=n)[0]
     rows = jax.tree.map(lambda leaf: leaf[jnp.minimum(index, n - 1)], states)
-    new = jax.vmap(fn)(rows, rows.x_target)
+    new, flag = jax.vmap(fn)(rows, rows.x_target)
     states = jax.tree.map(lambda leaf, row: leaf.at[index].set(row, mode="drop"), states, new)
-    return states, jnp.zeros(n, bool).at[index].set(True, mode="drop")
+    served = jnp.zeros(n, bool).at[index].set(True, mode="drop")
+    return states, served, jnp.zeros(n, bool).at[index].set(flag, mode="drop")
 
 
 def _apply_where_needed(fn, states, need, capacities):
     """`_apply_some` with the smallest of `capacities` that holds every flagged row (the
     largest when none does), chosen at run time by `lax.switch`."""
     n = need.shape[0]
-    branches = [lambda s: (s, jnp.zeros(n, bool))] + [
+    branches = [lambda s: (s, jnp.zeros(n, bool), jnp.zeros(n, bool))] + [
         lambda s, c=c: _apply_some(fn, s, need, c) for c in capacities
     ]
     which = jnp.searchsorted(jnp.asarray((0,) + capacities), jnp.sum(need))
@@ -257,15 +275,22 @@ def _apply_where_needed(fn, states, need, capacities):
 def _block(controller, states, tol, max_steps, block: int):
     """`block` guarded steps (`MultiReferential.step`: `retarget`, then `advance`) of a
     batch of states. A trajectory stops at the first state within tol (done) or at
-    max_steps. Returns (states, done)."""
+    max_steps. Returns (states, done, |K(theta) - x_T| [m] of the states)."""
     n = states.steps.shape[0]
     projections, samplings = _capacities(n), _capacities(max(n // 4, 1))
 
     def error(state):
         return jnp.linalg.norm(controller.output(state.theta) - state.x_target)
 
-    def drift(state):
-        return jnp.linalg.norm(controller.output(state.theta_target) - state.x_target)
+    def drifted(state):
+        return controller.drift(state, state.x_target) > controller.drift_tol
+
+    def project(state, x_target):
+        state = controller.project(state, x_target)
+        return state, drifted(state)
+
+    def resample(state, x_target):
+        return controller.resample(state, x_target), jnp.ones((), bool)
 
     def advance(state):
         return controller.advance(state, state.x_target, jnp.zeros_like(state.x_target))
@@ -275,21 +300,18 @@ def _block(controller, states, tol, max_steps, block: int):
         done = done | (jax.vmap(error)(states) < tol)
         active = ~done & (states.steps < max_steps)
         fresh = eqx.tree_at(lambda s: s.reinitialized, states, jnp.zeros(n, bool))
-        drifted = active & (jax.vmap(drift)(states) > controller.drift_tol)
-        projected, _ = _apply_where_needed(controller.project, fresh, drifted, projections)
-        need = active & (jax.vmap(drift)(projected) > controller.drift_tol)
-        retargeted, served = _apply_where_needed(controller.resample, projected, need, samplings)
+        off = active & jax.vmap(drifted)(states)
+        # Every flagged row is projected (the top capacity is the batch); `need` marks
+        # those still off the manifold (the others were within drift_tol already).
+        projected, _, need = _apply_where_needed(project, fresh, off, projections)
+        retargeted, served, _ = _apply_where_needed(resample, projected, need, samplings)
         move = active & (served | ~need)  # the others wait for a re-sampling slot
         new = jax.vmap(advance)(retargeted)
         return (_select(move, new, states), done), None
 
     states, done = lax.scan(one, (states, jnp.zeros(n, bool)), None, length=block)[0]
-    return states, done | (jax.vmap(error)(states) < tol)
-
-
-@eqx.filter_jit
-def _errors(controller, theta, x_target):
-    return jnp.linalg.norm(jax.vmap(controller.output)(theta) - x_target, axis=-1)
+    errors = jax.vmap(error)(states)
+    return states, done | (errors < tol), errors
 
 
 def _batch_size(n: int, chunk: int) -> int:
@@ -304,15 +326,13 @@ def _take(tree, index):
     return jax.tree.map(lambda leaf: jnp.asarray(np.asarray(leaf)[index]), tree)
 
 
-def _put(tree, index, values, n: int):
-    """tree with the first n rows of values written at index (NumPy leaves)."""
+def _put(tree, index, values, n: int) -> None:
+    """Writes the first n rows of values at index into tree's NumPy leaves, in place."""
 
     def put(leaf, value):
-        leaf = np.array(leaf)
         leaf[index] = np.asarray(value)[:n]
-        return leaf
 
-    return jax.tree.map(put, tree, values)
+    jax.tree.map(put, tree, values)
 
 
 def _padded(index: np.ndarray, size: int) -> np.ndarray:
@@ -320,19 +340,43 @@ def _padded(index: np.ndarray, size: int) -> np.ndarray:
 
 
 def initial_states(
-    controller: MultiReferential, starts, targets, *, chunk: int = CHUNK
+    controller: MultiReferential, starts, targets, *, chunk: int = CHUNK, workers: int | None = None
 ) -> MultirefState:
     """The rest states of `controller.init` for starts (N, n) [rad] and targets (N, m)
-    [m], batched (leaves lead with N, NumPy). theta_T does not depend on the weights, so
+    [m], batched (leaves lead with N, NumPy), `chunk` rows per jitted call on `workers`
+    threads (default `default_workers`). theta_T does not depend on the weights, so
     one batch serves every controller of the same manifold in `converge`."""
     starts, targets = _problems(controller, starts, targets)
     _check_chunk(chunk)
-    parts = []
-    for begin in range(0, len(starts), chunk):
-        index = np.arange(begin, min(begin + chunk, len(starts)))
+
+    def part(index: np.ndarray) -> MultirefState:
         padded = _padded(index, _batch_size(len(index), chunk))
         states = _initial(controller, jnp.asarray(starts[padded]), jnp.asarray(targets[padded]))
-        parts.append(_take(states, np.arange(len(index))))
+        return _take(states, np.arange(len(index)))
+
+    pieces = [np.arange(b, min(b + chunk, len(starts))) for b in range(0, len(starts), chunk)]
+    return _concatenate(thread_map(part, pieces, workers))
+
+
+def thread_map(fn, parts: list, workers: int | None = None) -> list:
+    """[fn(part) for part in parts], on `workers` threads (default `default_workers`):
+    jitted JAX calls release the GIL, so each thread keeps its own core busy. Raises
+    ValueError for workers < 1."""
+    workers = _workers(workers)
+    if workers == 1 or len(parts) == 1:
+        return [fn(part) for part in parts]
+    with ThreadPoolExecutor(min(workers, len(parts))) as pool:
+        return list(pool.map(fn, parts))
+
+
+def _workers(workers: int | None) -> int:
+    workers = default_workers() if workers is None else workers
+    if not (isinstance(workers, int | np.integer) and workers >= 1):
+        raise ValueError(f"workers must be a positive integer, got {workers!r}")
+    return int(workers)
+
+
+def _concatenate(parts: list):
     return jax.tree.map(lambda *leaves: np.concatenate(leaves), *parts)
 
 
@@ -344,6 +388,7 @@ def converge(
     tol: float = TOL,
     block: int = BLOCK,
     chunk: int = CHUNK,
+    workers: int | None = None,
 ) -> ConvergenceResult:
     """Reaches of `controller` from the rest states of `initial_states` (step 0; their
     gamma is set to controller.gamma), classified by the criterion of the module
@@ -354,17 +399,20 @@ def converge(
         raise ValueError("converge starts from initial states (steps == 0)")
     n = len(np.asarray(states.steps))
     states = eqx.tree_at(lambda s: s.gamma, states, np.full(n, float(controller.gamma)))
-    parts = []
-    for begin in range(0, n, chunk):
-        index = np.arange(begin, min(begin + chunk, n))
-        parts.append(
-            _converge_chunk(controller, _take(states, index), tol, max_steps, block, chunk)
-        )
-    return ConvergenceResult(*jax.tree.map(lambda *leaves: np.concatenate(leaves), *parts))
+    streams = [part for part in np.array_split(np.arange(n), STREAMS) if part.size]
+
+    def stream(index: np.ndarray) -> ConvergenceResult:
+        return _stream(controller, _take(states, index), tol, max_steps, block, chunk)
+
+    return ConvergenceResult(*_concatenate(thread_map(stream, streams, workers)))
 
 
-def _converge_chunk(controller, states, tol, max_steps, block, chunk) -> ConvergenceResult:
-    """One chunk: blocks of steps on the live trajectories, compacted between blocks.
+def _stream(controller, states, tol, max_steps, block, chunk) -> ConvergenceResult:
+    """Trajectories in blocks of steps on a batch of at most `chunk` live ones: between
+    blocks the finished trajectories leave the batch and the next ones of the queue take
+    their rows; once the queue is empty the batch shrinks (padded to chunk / 4, chunk /
+    16, ... rows), so a converged trajectory stops costing time and the batch stays full
+    until the last chunk's worth.
 
     `MultiReferential.step` is `retarget` (`project`, then `resample` where still
     drifted) then `advance`. Under vmap, `retarget`'s `lax.cond` runs both branches, so
@@ -374,27 +422,30 @@ def _converge_chunk(controller, states, tol, max_steps, block, chunk) -> Converg
     `project` on the rows that drifted and `resample` on those still drifted, each on
     a gathered subset of the batch (the smallest capacity of `_capacities` that holds
     them, chosen by a batch-level `lax.switch`; re-sampling at most a quarter of the
-    batch per step: rows beyond it wait a step). Each trajectory thus goes through
-    `step`'s sequence. (Re-sampling only once per block of steps instead lets theta_T
-    stay off the manifold for up to a block, and turns some reaches that `step`
-    completes into failures.)
+    batch per step: rows beyond it wait a step, without advancing). Each trajectory
+    thus goes through `step`'s sequence, whatever rows share its batch. (Re-sampling
+    only once per block of steps instead lets theta_T stay off the manifold for up to
+    a block, and turns some reaches that `step` completes into failures.)
     """
-    states = jax.tree.map(np.asarray, states)
+    states = jax.tree.map(np.array, states)  # a copy, written in place by the blocks
     n = len(states.steps)
-    done = np.zeros(n, bool)
-    live = np.arange(n)
+    done, error = np.zeros(n, bool), np.zeros(n)
+    live, queued = np.arange(min(chunk, n)), min(chunk, n)
     while live.size:
         padded = _padded(live, _batch_size(live.size, chunk))
-        new, new_done = _block(
+        new, new_done, new_error = _block(
             controller, _take(states, padded), jnp.asarray(tol), jnp.asarray(max_steps), block
         )
-        states = _put(states, live, new, live.size)
+        _put(states, live, new, live.size)
         done[live] = np.asarray(new_done)[: live.size]
+        error[live] = np.asarray(new_error)[: live.size]
         live = live[~done[live] & (states.steps[live] < max_steps)]
+        joining = np.arange(queued, min(queued + chunk - live.size, n))
+        live, queued = np.concatenate([live, joining]), queued + joining.size
     return ConvergenceResult(
         done,
         np.where(done, states.steps, max_steps).astype(int),
-        np.asarray(_errors(controller, states.theta, states.x_target)),
+        error,
         states.theta,
         states.theta_target,
         states,
@@ -410,21 +461,34 @@ def convergence_sweep(
     tol: float,
     block: int = BLOCK,
     chunk: int = CHUNK,
+    workers: int | None = None,
 ) -> ConvergenceResult:
     """Reaches of `controller` from rest at starts (N, n) [rad] to targets (N, m) [m]:
     reached when |K(theta) - x_T| < tol [m] within max_steps steps (module docstring).
 
-    Each chunk of `chunk` trajectories runs `block` steps of `MultiReferential.step`
-    (`advance` vmapped, `retarget` only on the rows whose theta_T drifted, see
-    `_converge_chunk`) per jitted `lax.scan` call; between calls the trajectories that
-    met the criterion or ran out of steps are dropped, and the live ones are padded to
-    one of the batch sizes chunk, chunk / 4, ... (>= 16), so a sweep compiles a few
-    functions and a converged trajectory stops costing time. The result is `step`'s, and
-    the same inputs give the same numbers. Raises ValueError/TypeError for wrong shapes,
-    non-finite inputs or non-positive sizes.
+    The trajectories are split into STREAMS streams, run on `workers` threads (default
+    `default_workers`); each stream is a batch of up to `chunk` live trajectories that
+    runs `block` steps of `MultiReferential.step` (`advance` vmapped, `retarget` only
+    on the rows whose theta_T drifted) per jitted `lax.scan` call; between calls the
+    trajectories that met the criterion or ran out of steps leave the batch and queued
+    ones take their rows, and at the end the live ones are padded to one of the batch
+    sizes chunk, chunk / 4, ... (>= 16), so a sweep compiles a few functions and a
+    converged trajectory stops costing time (`_stream`). The same inputs and chunk give
+    the same numbers for any workers; another chunk puts a trajectory in other rows of
+    other batches, which XLA's vectorized kernels may round differently (in the last
+    bit). Raises ValueError/TypeError for wrong shapes, non-finite inputs or
+    non-positive sizes.
     """
-    states = initial_states(controller, starts, targets, chunk=chunk)
-    return converge(controller, states, max_steps=max_steps, tol=tol, block=block, chunk=chunk)
+    states = initial_states(controller, starts, targets, chunk=chunk, workers=workers)
+    return converge(
+        controller,
+        states,
+        max_steps=max_steps,
+        tol=tol,
+        block=block,
+        chunk=chunk,
+        workers=workers,
+    )
 
 
 def _problems(controller, starts, targets) -> tuple[np.ndarray, np.ndarray]:

@@ -8,27 +8,30 @@ LENGTH_UNIT), at gamma = GAMMA (its Fig. 9 gamma).
 
 - step: `MultiReferential.advance` (eqs. 19-27 with eq. 28's weights), vmapped over a
   batch of trajectories and jitted as a block of `steps` steps by `lax.scan`
-  (float64), against `NumpyMultiref.advance`, the same step written in NumPy on the
-  same batch: batched closed-form kinematics of hoap2_arm, eq. (14) by a batched
-  3 x 3 `np.linalg.solve`, eq. (27) by `box_constrained_step`, the library's
-  active-set passes with its delta-damped right inverse J^T (J J^T + delta I)^-1
-  (`right_inverse`). The two run alternately in the same process; the row carries
-  their largest disagreement after `steps` steps and the fraction of trajectories
-  that agree within `round_off_bound` (the others are those where eq. 27's active
-  set fixed two joints: the free Jacobian then loses rank, and round-off, not the
-  step, sets the result, `right_inverse`). Ratio = reachkit / NumPy per
-  trajectory-step: below GOAL_RATIO meets the goal of "at least 10x NumPy".
-- sweep: `reachkit.analysis.convergence` (`initial_states`, then `converge`: jitted
-  blocks of BLOCK steps under vmap, `project` and `resample` applied only to the
-  rows whose theta_T drifted, converged trajectories dropped between blocks) on
-  hb-fig7's problems (`random_problems`: starts uniform in the joint box, targets
-  K(theta) of configurations uniform in the box, reachable by construction).
+  (float64), on one thread and with the batch split over `default_workers` threads
+  (as a sweep's streams run), against `NumpyMultiref.advance`, the same step written
+  in NumPy on the same batch: batched closed-form kinematics of hoap2_arm, eq. (14)
+  by a batched 3 x 3 `np.linalg.solve`, eq. (27) by `box_constrained_step`, the
+  library's active-set passes (all 2 n, vectorized) with its delta-damped right
+  inverse J^T (J J^T + delta I)^-1 (`right_inverse`). They run alternately in the
+  same process; the row carries their largest disagreement after `steps` steps and
+  the fraction of trajectories that agree within `round_off_bound` (the others are
+  those where eq. 27's active set fixed two joints: the free Jacobian then loses
+  rank, and round-off, not the step, sets the result, `right_inverse`). Ratio =
+  reachkit / NumPy per trajectory-step; the threaded ratio (the machine's throughput)
+  below GOAL_RATIO meets the goal of "at least 10x NumPy".
+- sweep: `reachkit.analysis.convergence` (`initial_states`, then `converge`: STREAMS
+  streams on threads, each a batch of up to CHUNK live trajectories running jitted
+  blocks of BLOCK steps under vmap, `project` and `resample` applied only to the rows
+  whose theta_T drifted, finished trajectories replaced by queued ones between
+  blocks) on hb-fig7's problems (`random_problems`: starts uniform in the joint box,
+  targets K(theta) of configurations uniform in the box, reachable by construction).
   Convergence: |K(theta_t) - x_T| < TOL = 1 mm within MAX_STEPS = 2000 steps. The
-  time per 1,000,000 trajectories is extrapolated linearly from the measured count
-  (the problems are independent draws, so a chunk's cost per trajectory does not
-  grow with N; a count below CHUNK runs at smaller padded batches). The projection
-  for the seed's 2,000,000 trajectories of 2,000 steps (one gamma) is printed beside
-  the goal (GOAL_SECONDS).
+  time per 1,000,000 trajectories is extrapolated linearly from the measured count:
+  an upper estimate, since each stream ends with up to MAX_STEPS steps of its last
+  failing trajectories on a shrinking batch, a fixed cost that more trajectories
+  spread. The projection for the seed's 2,000,000 trajectories of 2,000 steps (one
+  gamma) is printed beside the goal (GOAL_SECONDS).
 - profile: the parts of a step, each vmapped and jitted alone on the same batch:
   fk + Jacobian, eq. (28)'s weights, the coherence solve (eq. 14, unrolled
   Cholesky), the box-constrained eq. (27) update, and the two re-initializations
@@ -61,8 +64,10 @@ from ..analysis.convergence import (
     MAX_STEPS,
     TOL,
     converge,
+    default_workers,
     initial_states,
     random_problems,
+    thread_map,
 )
 from ..control.multiref.coherence import coherence
 from ..control.multiref.controller import MultiReferential, MultirefState
@@ -187,7 +192,9 @@ class NumpyMultiref:
     step of eqs. (19)-(27): the two VITEs (19)-(22), eq. (28)'s inverse joint weights
     with W_x^-1 = length_unit^2 I [m^2], eq. (14) by a batched 3 x 3 solve, eq. (25)
     clipped to the joint box, eq. (24) x_dot = J theta_dot, eq. (27) kept inside the
-    box by `box_constrained_step` (as `box_constrained_target_update`). Build it with
+    box around theta_T (`MultiReferential.box_around`) by `box_constrained_step` (as
+    `box_constrained_target_update`; all 2 n passes, where the library stops at the
+    first that changes nothing: the same result). Build it with
     `of(controller)`.
     """
 
@@ -261,18 +268,20 @@ class NumpyMultiref:
         theta_next = np.clip(theta + tau * theta_dot, self.lower, self.upper)
         theta_dot = (theta_next - theta) / tau
         x_t, jac_t = self.kinematics(theta_target)
+        lower = np.minimum(self.target_lower, theta_target)  # `MultiReferential.box_around`
+        upper = np.maximum(self.target_upper, theta_target)
         step = box_constrained_step(
             jac_t,
             theta_target - theta_next,
             tau * xd_target + x_target - x_t,
-            self.target_lower - theta_target,
-            self.target_upper - theta_target,
+            lower - theta_target,
+            upper - theta_target,
         )
         return NumpyState(
             theta_next,
             theta_dot,
             np.einsum("bin,bn->bi", jac, theta_dot),
-            np.clip(theta_target + step, self.target_lower, self.target_upper),
+            np.clip(theta_target + step, lower, upper),
             x_target + tau * xd_target,
             state.gamma * self.gamma_decay,
         )
@@ -367,7 +376,9 @@ def round_off_bound(
 class StepRow:
     batch: int
     steps: int
-    jax: float  # s per trajectory-step, vmapped jitted advance, float64
+    jax: float  # s per trajectory-step, vmapped jitted advance, float64, one thread
+    threads: int  # threads of `jax_threads` (`default_workers`)
+    jax_threads: float  # s per trajectory-step, the batch split over `threads` threads
     numpy: float  # s per trajectory-step, NumpyMultiref.advance
     gap: float  # rad, largest |theta, theta_T difference| after `steps` steps
     within: float  # fraction of the trajectories whose difference is within round-off
@@ -388,8 +399,18 @@ def step_row(ctrl: MultiReferential, batch: int, steps: int, rounds: int = 3) ->
     reference, numpy_states = NumpyMultiref.of(ctrl), NumpyState.of(states)
     zeros = np.zeros_like(targets)
     block = jax_block(ctrl, steps)
+    threads = default_workers()
+    parts = [
+        (jax.tree.map(lambda leaf, i=i: leaf[i], states), x_targets[i], xd_targets[i])
+        for i in np.array_split(np.arange(batch), threads)
+    ]
+
+    def run_part(part):
+        return jax.block_until_ready(block(*part))
+
     calls = {
         "jax": lambda: block(states, x_targets, xd_targets),
+        "threads": lambda: thread_map(run_part, parts, threads),
         "numpy": lambda: reference.rollout(numpy_states, targets, zeros, steps),
     }
     best = alternating_best_times(calls, rounds)
@@ -397,7 +418,16 @@ def step_row(ctrl: MultiReferential, batch: int, steps: int, rounds: int = 3) ->
     gap = agreement(calls["jax"](), numpy_final)
     per = batch * steps
     within = float(np.mean(gap <= bound))
-    return StepRow(batch, steps, best["jax"] / per, best["numpy"] / per, float(gap.max()), within)
+    return StepRow(
+        batch,
+        steps,
+        best["jax"] / per,
+        threads,
+        best["threads"] / per,
+        best["numpy"] / per,
+        float(gap.max()),
+        within,
+    )
 
 
 @dataclass(frozen=True)
@@ -515,12 +545,12 @@ def measure(
     rounds: int = 3,
 ) -> Rows:
     """The three tables: step rows at batches 256 and 4096 (quick: 256), the sweep of
-    4096 trajectories (quick: 256, chunk 256), the profile at the largest batch."""
+    65536 trajectories (quick: 256, chunk 256), the profile at the largest batch."""
     if not (isinstance(steps, int) and steps >= 1):
         raise ValueError(f"steps must be a positive integer, got {steps!r}")
     ctrl = controller()
     batches = batches or ((256,) if quick else (256, 4096))
-    trajectories = trajectories or (256 if quick else 4096)
+    trajectories = trajectories or (256 if quick else 65536)
     chunk = min(chunk, 256) if quick else chunk
     return Rows(
         [step_row(ctrl, batch, steps, rounds) for batch in batches],

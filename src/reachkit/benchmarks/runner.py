@@ -180,17 +180,32 @@ def report_multiref(rows: multiref.Rows, console: Console) -> None:
         f"{multiref.GAMMA:g} in length unit {multiref.LENGTH_UNIT:g} m), "
         "per trajectory-step (microseconds, float64)"
     )
-    columns = ("batch", "steps", "reachkit", "NumPy", "ratio", "goal", "max |dtheta|", "agree")
+    columns = (
+        "batch",
+        "steps",
+        "reachkit",
+        "threads",
+        "reachkit on threads",
+        "NumPy",
+        "ratio",
+        "ratio on threads",
+        "goal",
+        "max |dtheta|",
+        "agree",
+    )
     for column in columns:
         steps.add_column(column, justify="right")
     for r in rows.steps:
-        ratio = r.jax / r.numpy
+        ratio = r.jax_threads / r.numpy
         verdict = "met" if ratio <= multiref.GOAL_RATIO else "NOT met"
         steps.add_row(
             str(r.batch),
             str(r.steps),
             _us(r.jax),
+            str(r.threads),
+            _us(r.jax_threads),
             _us(r.numpy),
+            f"{r.jax / r.numpy:.3g}",
             f"{ratio:.3g}",
             f"<= {multiref.GOAL_RATIO:g}: {verdict}",
             f"{r.gap:.2g}",
@@ -198,11 +213,12 @@ def report_multiref(rows: multiref.Rows, console: Console) -> None:
         )
     console.print(steps)
     console.print(
-        "reachkit: vmapped jitted MultiReferential.advance in a lax.scan block; NumPy: the "
-        "same step vectorized (NumpyMultiref); max |dtheta|: their largest difference of "
-        "theta, theta_T after the block; agree: trajectories within their round-off bound "
-        "(the others: e.g. eq. 27's active set fixed two joints, a rank-deficient solve set by "
-        "round-off); float32 not timed (Vite casts to float64)"
+        "reachkit: vmapped jitted MultiReferential.advance in a lax.scan block (on threads: "
+        "the batch split over the threads, as a sweep's streams); NumPy: the "
+        "same step vectorized (NumpyMultiref, one thread); max |dtheta|: their largest "
+        "difference of theta, theta_T after the block; agree: trajectories within their "
+        "round-off bound (the others: e.g. eq. 27's active set fixed two joints, a "
+        "rank-deficient solve set by round-off); float32 not timed (Vite casts to float64)"
     )
     s = rows.sweep
     sweep = Table(

@@ -254,6 +254,45 @@ def test_theta_target_stays_on_the_target_manifold(reaches):
         assert final <= controller.drift_tol
 
 
+_SAMPLES = jax.jit(jax.vmap(MANIFOLD.sample))
+
+
+def margin_only_target(controller, rng):
+    """A reachable target (K of a configuration in the joint box) whose valid manifold
+    samples all lie in the margin outside `target_box`: drawn from batches of random
+    configurations."""
+    lower, upper = (np.asarray(b) for b in controller.target_box)
+    for _ in range(20):
+        targets = np.asarray(_FK_BATCH(jnp.asarray(LOWER + rng.random((256, 4)) * (UPPER - LOWER))))
+        samples, valid = (np.asarray(a) for a in _SAMPLES(jnp.asarray(targets)))
+        inside = valid & np.all((samples >= lower) & (samples <= upper), axis=-1)
+        margin_only = valid.any(axis=1) & ~inside.any(axis=1)
+        if margin_only.any():
+            return targets[np.argmax(margin_only)]
+    raise AssertionError("no margin-only target in 5120 random ones")
+
+
+def test_a_target_reachable_only_in_the_margin_is_reached_without_re_sampling():
+    """theta_T starts on the manifold in the margin (`closest_target` falls back to the
+    valid samples outside `target_box`) and eq. (27) keeps it there (`box_around`): no
+    step re-samples, theta_T stays on the manifold, the reach ends on target. Forced
+    into `target_box` instead, theta_T would leave the manifold every step (its drift
+    re-sampling it back into the margin)."""
+    controller = MultiReferential(MANIFOLD, gamma=0.05)
+    rng = np.random.default_rng(5)
+    x_target = margin_only_target(controller, rng)
+    state = init(controller, inside(rng, 0.3, 0.7), x_target)
+    lower, upper = controller.target_box
+    outside = (state.theta_target < lower) | (state.theta_target > upper)
+    assert bool(state.found) and bool(jnp.any(outside))
+    states = run(controller, state)
+    assert not np.any(np.asarray(states.reinitialized))
+    used = _RETARGET(controller, states)
+    drift = np.linalg.norm(np.asarray(_FK_BATCH(used.theta_target)) - x_target, axis=-1)
+    assert np.all(drift <= controller.drift_tol), drift.max()
+    assert final_error(controller, states, x_target) < 1e-9
+
+
 # ------------------------------------------------------------ eq. (28) and the stops
 
 #: A reach whose straight hand path passes 0.034 m from the shoulder, closer than

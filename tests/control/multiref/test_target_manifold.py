@@ -60,6 +60,24 @@ def test_closest_sample_is_the_brute_force_minimum():
     np.testing.assert_array_equal(np.asarray(chosen), theta)
 
 
+def test_closest_sample_prefers_the_box_and_falls_back_to_any_valid_one():
+    rng = np.random.default_rng(1)
+    samples, theta = rng.uniform(-1, 1, size=(60, 4)), rng.uniform(-1, 1, size=4)
+    valid = rng.random(60) < 0.7
+    box = (np.full(4, -0.7), np.full(4, 0.7))
+    inside = valid & np.all((samples >= box[0]) & (samples <= box[1]), axis=1)
+    assert inside.any() and (valid & ~inside).any()
+    chosen, found = closest_sample(*(jnp.asarray(a) for a in (samples, valid, theta)), box)
+    distances = np.where(inside, np.linalg.norm(samples - theta, axis=1), np.inf)
+    assert bool(found)
+    np.testing.assert_array_equal(np.asarray(chosen), samples[np.argmin(distances)])
+    far = (np.full(4, 2.0), np.full(4, 3.0))  # no sample inside: the closest valid one
+    chosen, found = closest_sample(*(jnp.asarray(a) for a in (samples, valid, theta)), far)
+    distances = np.where(valid, np.linalg.norm(samples - theta, axis=1), np.inf)
+    assert bool(found)
+    np.testing.assert_array_equal(np.asarray(chosen), samples[np.argmin(distances)])
+
+
 def test_initial_target_is_the_closest_valid_sample_on_the_manifold():
     target, theta = ARM.fk(inside([0.6, 0.4, 0.7, 0.3])), inside([0.2, 0.5, 0.4, 0.8])
     theta_target, found = initial(target, theta)

@@ -194,6 +194,14 @@ class MultiReferential(eqx.Module):
         margin = self.target_margin * (self.upper - self.lower)
         return self.lower + margin, self.upper - margin
 
+    def box_around(self, theta_target: Array) -> tuple[Array, Array]:
+        """`target_box` widened to hold theta_target (n,) [rad]: the box its next move
+        (eq. 27, `project`) stays in. A theta_T in the margin (the only manifold
+        samples of its target lie there, `closest_target`) may move inward but not
+        farther out; forcing it into `target_box` would pull it off the manifold."""
+        lower, upper = self.target_box
+        return jnp.minimum(lower, theta_target), jnp.maximum(upper, theta_target)
+
     def output(self, theta: Array) -> Array:
         """x = K(theta) (m,) [m], eq. (26)."""
         return self.chain.fk(theta)[jnp.asarray(self.chain.task_axes)]
@@ -216,8 +224,8 @@ class MultiReferential(eqx.Module):
 
     def init(self, theta0, x_target, theta_dot0=None) -> MultirefState:
         """The state at rest (or moving with theta_dot0 [rad/step]) at theta0 (n,) [rad],
-        with theta_T the manifold sample of x_target (m,) [m] closest to theta0
-        (section 3.4). Raises ValueError for wrong shapes or non-finite values."""
+        with theta_T = `closest_target` of x_target (m,) [m] and theta0 (section
+        3.4). Raises ValueError for wrong shapes or non-finite values."""
         theta0 = self._vector("theta0", theta0, self.chain.nq)
         x_target = self._vector("x_target", x_target, self.chain.ny)
         theta_dot0 = (
@@ -225,7 +233,7 @@ class MultiReferential(eqx.Module):
             if theta_dot0 is None
             else self._vector("theta_dot0", theta_dot0, self.chain.nq)
         )
-        theta_target, found = closest_sample(*self.manifold.sample(x_target), theta0)
+        theta_target, found = self.closest_target(x_target, theta0)
         false = jnp.zeros((), bool)
         return MultirefState(
             theta0,
@@ -240,6 +248,12 @@ class MultiReferential(eqx.Module):
             jnp.zeros((), jnp.int32),
         )
 
+    def closest_target(self, x_target: Array, theta: Array) -> tuple[Array, Array]:
+        """(theta_T (n,) [rad], found): the manifold sample of x_target (m,) [m] closest
+        to theta (n,) [rad] among those inside `target_box` (among all valid ones when
+        none is inside: the target is reachable only within the margin)."""
+        return closest_sample(*self.manifold.sample(x_target), theta, self.target_box)
+
     def drift(self, state: MultirefState, x_target: Array) -> Array:
         """|K(theta_T) - x_target| [m]: how far theta_T is off the target manifold."""
         return jnp.linalg.norm(self.output(state.theta_target) - x_target)
@@ -253,7 +267,7 @@ class MultiReferential(eqx.Module):
         drift = self.drift(state, x_target)
         near = (drift > self.drift_tol) & (drift <= self.projection_radius)
         projected = project_to_manifold(
-            self.chain, state.theta_target, x_target, box=self.target_box
+            self.chain, state.theta_target, x_target, box=self.box_around(state.theta_target)
         )
         theta_target = jnp.where(near, projected, state.theta_target)
         return eqx.tree_at(
@@ -263,9 +277,9 @@ class MultiReferential(eqx.Module):
         )
 
     def resample(self, state: MultirefState, x_target: Array) -> MultirefState:
-        """The global re-initialization (section 3.4): theta_T the manifold sample of
-        x_target (m,) [m] closest to theta; `found` False when no sample is valid."""
-        theta_target, found = closest_sample(*self.manifold.sample(x_target), state.theta)
+        """The global re-initialization (section 3.4): theta_T = `closest_target` of
+        x_target (m,) [m] and theta; `found` False when no sample is valid."""
+        theta_target, found = self.closest_target(x_target, state.theta)
         return eqx.tree_at(
             lambda s: (s.theta_target, s.x_target, s.found, s.reinitialized),
             state,
@@ -308,7 +322,13 @@ class MultiReferential(eqx.Module):
         clipped = jnp.any(theta_next != theta + tau * theta_dot)
         theta_dot = (theta_next - theta) / tau
         theta_target = box_constrained_target_update(
-            chain, state.theta_target, theta_next, x_target, xd_target, tau, self.target_box
+            chain,
+            state.theta_target,
+            theta_next,
+            x_target,
+            xd_target,
+            tau,
+            self.box_around(state.theta_target),
         )
         return MultirefState(
             theta_next,

@@ -109,15 +109,23 @@ def numerical_manifold(
     return TargetManifold(chain, seeds, float(tol), analytic=False, steps=steps)
 
 
-def closest_sample(samples: Array, valid: Array, theta: Array) -> tuple[Array, Array]:
+def closest_sample(
+    samples: Array, valid: Array, theta: Array, box: tuple[Array, Array] | None = None
+) -> tuple[Array, Array]:
     """The valid sample closest to theta in the Euclidean norm (Hersch-Billard 3.4).
 
     samples (S, nq) [rad], valid (S,) bool, theta (nq,) [rad]. Returns (theta_T
     (nq,), found): found is False when no sample is valid, and theta_T is then
-    theta itself. Pure JAX.
+    theta itself. With box = (lower, upper) (nq,) each [rad], the closest of the
+    valid samples inside the box when there is one (the controller's target box:
+    eq. 27 keeps theta_T there, and a sample outside it would be pulled back off the
+    manifold at the next step), else the closest valid one. Pure JAX.
     """
-    distances = jnp.where(valid, jnp.sum((samples - theta) ** 2, axis=-1), jnp.inf)
-    best = jnp.argmin(distances)
+    squared = jnp.sum((samples - theta) ** 2, axis=-1)
+    if box is not None:
+        inside = valid & jnp.all((samples >= box[0]) & (samples <= box[1]), axis=-1)
+        valid = jnp.where(jnp.any(inside), inside, valid)
+    best = jnp.argmin(jnp.where(valid, squared, jnp.inf))
     found = valid[best]
     return jnp.where(found, samples[best], theta), found
 
@@ -223,7 +231,7 @@ def _target_velocity(chain, theta_target, theta, x_target, xd_target, tau):
 
 def box_constrained_step(jacobian, offset, correction, lower_step, upper_step, passes=None):
     """The step d (n,) minimizing |offset + d|^2 u.c. J d = correction and
-    lower_step <= d <= upper_step, by an active-set method with a fixed number of passes.
+    lower_step <= d <= upper_step, by an active-set method with at most `passes` passes.
 
     Without the box the minimizer is J^+ (J offset + correction) - offset (eq. 18's
     derivation). Each pass solves for the free joints with the fixed joints' columns of
@@ -233,14 +241,15 @@ def box_constrained_step(jacobian, offset, correction, lower_step, upper_step, p
     bound it crossed (while more than m joints are free); if none is, the fixed joint
     whose KKT multiplier has the wrong sign by most is released (the reduced gradient
     g = offset + d - J^T y points into the box: g > 0 at an upper bound, g < 0 at a
-    lower one). A pass that changes
-    nothing leaves the exact minimizer; `passes` (static, default 2 n) bounds the work,
+    lower one). A pass that changes nothing leaves the exact minimizer and ends the
+    passes (a `lax.while_loop`: under vmap a batch runs as many passes as its slowest
+    row; most steps of a reach need none); `passes` (default 2 n) bounds the work,
     and the step is clipped to the box at the end, so it never leaves it. Without a
     step-length rule the method can cycle: it is exact where the minimizer holds at
     most one joint at a bound (tested against an enumeration of the QP's faces), and
     not always where it holds more (the step is then inside the box but suboptimal or
     off eq. 16, and the drift guard corrects theta_T).
-    jacobian (m, n), offset (n,), correction (m,), bounds (n,). Pure JAX, branch-free.
+    jacobian (m, n), offset (n,), correction (m,), bounds (n,). Pure JAX.
     """
     n = offset.shape[-1]
     passes = 2 * n if passes is None else passes
@@ -252,10 +261,9 @@ def box_constrained_step(jacobian, offset, correction, lower_step, upper_step, p
         dual = right_inverse_apply(free, rhs, solution=False)
         return jnp.where(fixed, value, free.T @ dual - moved), dual
 
-    fixed = jnp.zeros(offset.shape, bool)
-    value = jnp.zeros_like(offset)
-    step, dual = solve(fixed, value)
-    for _ in range(passes):
+    def change(carry):
+        """One pass: fix the joint that leaves the box farthest, or release one."""
+        fixed, value, step, dual, _, count = carry
         excess = jnp.where(fixed, 0.0, jnp.maximum(step - upper_step, lower_step - step))
         gradient = offset + step - jacobian.T @ dual
         wrong = jnp.where(fixed, jnp.where(value >= upper_step, gradient, -gradient), 0.0)
@@ -269,7 +277,13 @@ def box_constrained_step(jacobian, offset, correction, lower_step, upper_step, p
         value = jnp.where(add_one, jnp.clip(step, lower_step, upper_step), value)
         fixed = (fixed | add_one) & ~drop_one
         value = jnp.where(fixed, value, 0.0)
-        step, dual = solve(fixed, value)
+        return fixed, value, *solve(fixed, value), add | drop, count + 1
+
+    fixed = jnp.zeros(offset.shape, bool)
+    value = jnp.zeros_like(offset)
+    step, dual = solve(fixed, value)
+    start = (fixed, value, step, dual, jnp.ones((), bool), jnp.zeros((), jnp.int32))
+    step = lax.while_loop(lambda c: c[4] & (c[5] < passes), change, start)[2]
     return jnp.clip(step, lower_step, upper_step)
 
 

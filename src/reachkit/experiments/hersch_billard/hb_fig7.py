@@ -14,7 +14,9 @@ from matplotlib.figure import Figure
 
 from ... import plants
 from ...analysis.convergence import (
+    CHUNK,
     MAX_STEPS,
+    MIN_BATCH,
     TOL,
     converge,
     initial_states,
@@ -101,15 +103,18 @@ class HBFig7(Experiment):
     max_steps: int = MAX_STEPS
     key: int = 0
     full_problems: int = 2_000_000
-    full_chunk: int = 4096
+    full_chunk: int = 65536
 
     def sizes(self, size: str) -> dict[str, object]:
-        """Problems per run, chunk size, the gamma grid of `attractor_variant` and that of
-        the other variants at `size` (coarser below full: they fail far less)."""
+        """Problems per run, problems per saved chunk, the batch of `converge` (each of
+        its STREAMS streams keeps up to that many trajectories live), the gamma grid of
+        `attractor_variant` and that of the other variants at `size` (coarser below
+        full: they fail far less)."""
         coarse = (self.fig9_gamma, self.decay_gamma)
         return {
             "problems": by_size(size, quick=48, default=256, full=self.full_problems),
             "chunk": by_size(size, quick=16, default=256, full=self.full_chunk),
+            "batch": by_size(size, quick=MIN_BATCH, default=128, full=CHUNK),
             "gammas": by_size(size, quick=(0.0,) + coarse, default=self.gammas, full=self.gammas),
             "other_gammas": by_size(
                 size, quick=(self.decay_gamma,), default=coarse, full=self.gammas
@@ -148,19 +153,19 @@ class HBFig7(Experiment):
         runs = self.runs(config.size)
         controllers = [self.controller(manifold, *run) for run in runs]
         fig9 = runs.index((self.attractor_variant, self.fig9_gamma, 1.0))
-        chunk = sizes["chunk"]
+        chunk, batch = sizes["chunk"], sizes["batch"]
         key = jax.random.PRNGKey(self.key)
 
         def simulate(index: np.ndarray) -> dict[str, np.ndarray]:
             starts, targets = random_problems(arm, len(index), jax.random.fold_in(key, index[0]))
-            states = initial_states(controllers[0], starts, targets, chunk=chunk)
+            states = initial_states(controllers[0], starts, targets, chunk=batch)
             out = {"starts": starts, "targets": targets, "reached": [], "steps": []}
             rest_ok = np.ones(len(index), bool)
             speed = np.zeros(len(index))
             finite = np.ones(len(index), bool)
             for i, controller in enumerate(controllers):
                 result = converge(
-                    controller, states, max_steps=self.max_steps, tol=self.tol, chunk=chunk
+                    controller, states, max_steps=self.max_steps, tol=self.tol, chunk=batch
                 )
                 out["reached"].append(result.reached)
                 out["steps"].append(result.steps.astype(np.int16))
