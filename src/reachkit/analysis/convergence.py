@@ -297,15 +297,17 @@ def _block(controller, states, tol, max_steps, block: int):
 
     def one(carry, _):
         states, done = carry
-        done = done | (jax.vmap(error)(states) < tol)
-        active = ~done & (states.steps < max_steps)
+        running = ~done & (states.steps < max_steps)
         fresh = eqx.tree_at(lambda s: s.reinitialized, states, jnp.zeros(n, bool))
-        off = active & jax.vmap(drifted)(states)
+        off = running & jax.vmap(drifted)(states)
         # Every flagged row is projected (the top capacity is the batch); `need` marks
         # those still off the manifold (the others were within drift_tol already).
         projected, _, need = _apply_where_needed(project, fresh, off, projections)
         retargeted, served, _ = _apply_where_needed(resample, projected, need, samplings)
-        move = active & (served | ~need)  # the others wait for a re-sampling slot
+        # The error of retargeted's theta (the states' own: retarget moves theta_T
+        # only) is the one `advance` computes: XLA computes K(theta) once.
+        done = done | (jax.vmap(error)(retargeted) < tol)
+        move = ~done & running & (served | ~need)  # the others wait for a re-sampling slot
         new = jax.vmap(advance)(retargeted)
         return (_select(move, new, states), done), None
 

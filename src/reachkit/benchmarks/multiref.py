@@ -138,6 +138,48 @@ def right_inverse(jac: np.ndarray, rhs: np.ndarray, solution: bool = True) -> np
     return np.einsum("bmn,bm->bn", jac, dual) if solution else dual
 
 
+def _face_solve(jac, offset, correction, fixed, value):
+    """`target_manifold._face_solve` batched: the minimizer (B, n) with the fixed joints
+    at value, and its multiplier (B, m)."""
+    free = jac * ~fixed[:, None, :]
+    moved = np.where(fixed, 0.0, offset)
+    rhs = np.einsum("bmn,bn->bm", free, moved) + correction
+    rhs = rhs - np.einsum("bmn,bn->bm", jac, np.where(fixed, value, 0.0))
+    dual = right_inverse(free, rhs, solution=False)
+    return np.where(fixed, value, np.einsum("bmn,bm->bn", free, dual) - moved), dual
+
+
+def _wrong_signs(jac, offset, step, dual, fixed, at_upper):
+    gradient = offset + step - np.einsum("bmn,bm->bn", jac, dual)
+    return np.where(fixed, np.where(at_upper, gradient, -gradient), 0.0)
+
+
+def _one_hot(index: np.ndarray, n: int, flag: np.ndarray) -> np.ndarray:
+    out = np.zeros((len(index), n), bool)
+    out[np.arange(len(index)), index] = flag
+    return out
+
+
+def feasible_step(jac, correction, lower_step, upper_step):
+    """`target_manifold.feasible_step` batched in NumPy: all 2 n passes (a pass that
+    changes nothing leaves the same state, so this is where the library stops)."""
+    batch, m, n = jac.shape
+    zero = np.zeros((batch, n))
+    fixed, value = np.zeros((batch, n), bool), zero.copy()
+    step, dual = _face_solve(jac, zero, correction, fixed, value)
+    for _ in range(2 * n):
+        excess = np.where(fixed, 0.0, np.maximum(step - upper_step, lower_step - step))
+        wrong = _wrong_signs(jac, zero, step, dual, fixed, value >= upper_step)
+        add = (excess.max(axis=1) > 0) & ((~fixed).sum(axis=1) > m)
+        add_one = _one_hot(excess.argmax(axis=1), n, add)
+        drop_one = _one_hot(wrong.argmax(axis=1), n, ~add & (wrong.max(axis=1) > 0))
+        value = np.where(add_one, np.clip(step, lower_step, upper_step), value)
+        fixed = (fixed | add_one) & ~drop_one
+        value = np.where(fixed, value, 0.0)
+        step, dual = _face_solve(jac, zero, correction, fixed, value)
+    return step
+
+
 def box_constrained_step(
     jac: np.ndarray,
     offset: np.ndarray,
@@ -147,38 +189,35 @@ def box_constrained_step(
 ) -> np.ndarray:
     """`target_manifold.box_constrained_step` batched in NumPy: the step d (B, n)
     minimizing |offset + d|^2 u.c. J d = correction, lower_step <= d <= upper_step, by
-    the same 2 n active-set passes (one joint fixed at the bound it crossed farthest,
-    while more than m are free, or else one fixed joint with a wrong-signed multiplier
-    released), clipped to the box at the end. jac (B, m, n), offset (B, n), correction
-    (B, m), bounds (B, n)."""
+    the same primal active set from `feasible_step`'s start (3 n passes, the rows that
+    stopped held), clipped to the box. jac (B, m, n), offset (B, n), correction (B, m),
+    bounds (B, n)."""
     batch, m, n = jac.shape
+    step = feasible_step(jac, correction, lower_step, upper_step)
+    lower, upper = np.minimum(lower_step, step), np.maximum(upper_step, step)
+    fixed, at_upper = np.zeros((batch, n), bool), np.zeros((batch, n), bool)
+    done = np.zeros(batch, bool)
     rows = np.arange(batch)
-
-    def solve(fixed, value):
-        free = jac * ~fixed[:, None, :]
-        moved = np.where(fixed, 0.0, offset)
-        rhs = np.einsum("bmn,bn->bm", free, moved) + correction
-        rhs = rhs - np.einsum("bmn,bn->bm", jac, value)
-        dual = right_inverse(free, rhs, solution=False)
-        return np.where(fixed, value, np.einsum("bmn,bm->bn", free, dual) - moved), dual
-
-    fixed = np.zeros(offset.shape, bool)
-    value = np.zeros_like(offset)
-    step, dual = solve(fixed, value)
-    for _ in range(2 * n):
-        excess = np.where(fixed, 0.0, np.maximum(step - upper_step, lower_step - step))
-        gradient = offset + step - np.einsum("bmn,bm->bn", jac, dual)
-        wrong = np.where(fixed, np.where(value >= upper_step, gradient, -gradient), 0.0)
-        add = (excess.max(axis=1) > 0) & ((~fixed).sum(axis=1) > m)
-        drop = ~add & (wrong.max(axis=1) > 0)
-        add_one = np.zeros_like(fixed)
-        add_one[rows, excess.argmax(axis=1)] = add
-        drop_one = np.zeros_like(fixed)
-        drop_one[rows, wrong.argmax(axis=1)] = drop
-        value = np.where(add_one, np.clip(step, lower_step, upper_step), value)
-        fixed = (fixed | add_one) & ~drop_one
-        value = np.where(fixed, value, 0.0)
-        step, dual = solve(fixed, value)
+    for _ in range(3 * n):
+        target, dual = _face_solve(jac, offset, correction, fixed, step)
+        direction = target - step
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratios = np.where(direction > 0, upper - step, lower - step) / direction
+        ratios = np.where(fixed | (direction == 0), np.inf, ratios)
+        blocking = ratios.argmin(axis=1)
+        ratio = ratios[rows, blocking]
+        blocked = ratio < 1
+        meets = _one_hot(blocking, n, blocked)
+        bound = np.where(direction > 0, upper, lower)
+        moved = np.where(meets, bound, step + np.minimum(ratio, 1.0)[:, None] * direction)
+        wrong = _wrong_signs(jac, offset, target, dual, fixed, at_upper)
+        release = _one_hot(wrong.argmax(axis=1), n, ~blocked & (wrong.max(axis=1) > 0))
+        room = (~fixed).sum(axis=1) > m
+        live = ~done[:, None]
+        fixed = np.where(live, (fixed | (meets & room[:, None])) & ~release, fixed)
+        at_upper = np.where(live & meets, direction > 0, at_upper)
+        step = np.where(live, np.where(blocked[:, None], moved, target), step)
+        done = done | (blocked & ~room) | (~blocked & ~release.any(axis=1))
     return np.clip(step, lower_step, upper_step)
 
 

@@ -25,6 +25,7 @@ from reachkit.control.multiref.controller import MultiReferential
 from reachkit.control.multiref.target_manifold import (
     box_constrained_step,
     box_constrained_target_update,
+    feasible_step,
     project_to_manifold,
     update_target_configuration,
 )
@@ -40,6 +41,7 @@ TAU = 1.0
 
 # One jitted function per use, shared by the tests (one compile each).
 STEP = jax.jit(jax.vmap(box_constrained_step))
+FEASIBLE = jax.jit(jax.vmap(feasible_step))
 FK = jax.jit(jax.vmap(lambda q: ARM.fk(q)))
 JACOBIAN = jax.jit(jax.vmap(ARM.output_jacobian))
 BOX_UPDATE = jax.jit(
@@ -178,21 +180,43 @@ def test_step_is_the_qp_minimizer_when_the_passes_find_the_active_set(qp_cases):
     assert checked >= len(qp_cases) // 4
 
 
-def test_step_is_the_qp_minimizer_with_at_most_one_active_bound(qp_cases):
-    """The active-set passes (fixing the farthest crossed joint, releasing a fixed joint
-    with a multiplier of the wrong sign) find the minimizer's face whenever the
-    minimizer holds at most one joint at a bound, whatever bounds the unconstrained
-    step crosses: equal to the exact minimizer to the right-inverse round-off of the
-    face's free columns. (With more active bounds the passes can cycle: see the
-    function's docstring.)"""
-    checked = 0
-    for (jacobian, offset, *_), d, exact, active, _ in qp_cases:
-        if np.count_nonzero(active) <= 1:
-            checked += 1
-            free = jacobian[:, active == 0] if np.any(active == 0) else jacobian
-            bound = normal_equation_bound(free, scale(offset, exact))
-            assert np.linalg.norm(d - exact) <= bound
-    assert checked >= len(qp_cases) // 2
+def test_step_is_the_qp_minimizer_from_a_feasible_start(qp_cases):
+    """Wherever `feasible_step` finds a start inside the box, the primal active set ends
+    at the exact minimizer, whatever its active bounds (two of them included, where the
+    earlier fix-the-farthest heuristic cycled): equal to it to the right-inverse
+    round-off of the minimizer's face (its free columns)."""
+    checked = two = 0
+    for case, d, exact, active, _ in qp_cases:
+        jacobian, offset, correction, lower, upper = case
+        if not bool(FEASIBLE(jacobian[None], correction[None], lower[None], upper[None])[1][0]):
+            continue
+        checked += 1
+        two += np.count_nonzero(active) >= 2
+        free = jacobian[:, active == 0] if np.any(active == 0) else jacobian
+        bound = normal_equation_bound(free, scale(offset, exact))
+        assert np.linalg.norm(d - exact) <= bound
+    assert checked >= len(qp_cases) * 3 // 4 and two >= 10
+
+
+def test_feasible_step_is_in_the_box_on_the_constraint():
+    """A found start lies in the box and satisfies J d = correction to the round-off of
+    its free solve; the minimum-norm solution itself where that is inside."""
+    jacobian, _, correction, lower, upper = QPS
+    start, found = (np.asarray(a) for a in FEASIBLE(jacobian, correction, lower, upper))
+    assert found.mean() > 0.75
+    for i in np.flatnonzero(found):
+        assert np.all((start[i] >= lower[i]) & (start[i] <= upper[i]))
+        size = np.linalg.norm(jacobian[i], 2) * np.linalg.norm(start[i]) + np.linalg.norm(
+            correction[i]
+        )
+        residual = np.linalg.norm(jacobian[i] @ start[i] - correction[i])
+        assert residual <= normal_equation_bound(jacobian[i], size)
+    minimum_norm = np.einsum("bnm,bm->bn", np.linalg.pinv(jacobian), correction)
+    inside = np.all((minimum_norm >= lower) & (minimum_norm <= upper), axis=1)
+    assert inside.any()
+    for i in np.flatnonzero(inside):
+        bound = normal_equation_bound(jacobian[i], np.linalg.norm(minimum_norm[i]))
+        assert np.linalg.norm(start[i] - minimum_norm[i]) <= bound
 
 
 # ------------------------------------------------------------ eq. (27) in the box

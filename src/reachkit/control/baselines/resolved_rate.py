@@ -12,21 +12,21 @@ then undefined, its solve returns non-finite or unbounded velocities, and the
 task fails (section 5.3). Nothing is regularized here on purpose; `singular`
 in the state reports steps where J J^T was numerically singular.
 
-Same interface as `reachkit.control.multiref.MultiReferential` (init/step/
-rollout/output/default_target), so `MultirefPlanner` runs either.
+Same interface as `reachkit.control.multiref.MultiReferential`
+(`reachkit.control.multiref.kinematic.KinematicController`: init/step/rollout/
+reach/output/default_target), so `MultirefPlanner` runs either.
 """
 
 from __future__ import annotations
 
 import equinox as eqx
 import jax.numpy as jnp
-import numpy as np
-from jax import Array, lax
+from jax import Array
 
 from ..._linalg import rank_rtol
 from ..._validate import check_finite, check_shape
 from ...plants.chain import Chain
-from ..multiref.controller import DEFAULT_INPUTS
+from ..multiref.kinematic import KinematicController
 from ..multiref.vite import Vite
 
 
@@ -42,7 +42,7 @@ class ResolvedRateState(eqx.Module):
     steps: Array
 
 
-class ResolvedRate(eqx.Module):
+class ResolvedRate(KinematicController):
     """The Cartesian VITE resolved by the Moore-Penrose inverse J^T (J J^T)^-1.
 
     Fields: `chain` (kinematics K = fk[task_axes]), `vite` (seed defaults), `rest`
@@ -64,27 +64,15 @@ class ResolvedRate(eqx.Module):
         check_shape("rest", self.rest, (self.chain.nq,))
         check_finite("rest", self.rest)
 
-    @property
-    def lower(self) -> Array:
-        return self.chain.lower
-
-    @property
-    def upper(self) -> Array:
-        return self.chain.upper
-
-    def output(self, theta: Array) -> Array:
-        return self.chain.fk(theta)[jnp.asarray(self.chain.task_axes)]
-
     def init(self, theta0, x_target, theta_dot0=None) -> ResolvedRateState:
-        theta0 = jnp.asarray(theta0, jnp.float64)
-        x_target = jnp.asarray(x_target, jnp.float64)
-        check_shape("theta0", theta0, (self.chain.nq,))
-        check_shape("x_target", x_target, (self.chain.ny,))
-        theta_dot0 = jnp.zeros_like(theta0) if theta_dot0 is None else theta_dot0
+        """The state at theta0 (n,) [rad] toward x_target (m,) [m], at rest or moving at
+        theta_dot0 (n,) [rad/step]. Raises ValueError for wrong shapes or non-finite
+        values."""
+        theta0, x_target, theta_dot0, x_dot0 = self._start(theta0, x_target, theta_dot0)
         return ResolvedRateState(
             theta0,
             theta_dot0,
-            self.chain.output_jacobian(theta0) @ theta_dot0,
+            x_dot0,
             x_target,
             jnp.zeros((), bool),
             jnp.zeros((), jnp.int32),
@@ -111,27 +99,3 @@ class ResolvedRate(eqx.Module):
             singular,
             state.steps + 1,
         )
-
-    def rollout(self, state: ResolvedRateState, x_targets, xd_targets=None):
-        """Steps toward x_targets (steps, m) [m]; the states after each step (steps, ...)."""
-        x_targets = jnp.asarray(x_targets, jnp.float64)
-        xd_targets = jnp.zeros_like(x_targets) if xd_targets is None else xd_targets
-
-        def one(state, target):
-            state = self.step(state, *target)
-            return state, state
-
-        return lax.scan(one, state, (x_targets, jnp.asarray(xd_targets, jnp.float64)))[1]
-
-    def reach(self, theta0, x_target, steps: int) -> ResolvedRateState:
-        if not (isinstance(steps, int | np.integer) and steps >= 1):
-            raise ValueError(f"steps must be a positive integer, got {steps!r}")
-        state = self.init(theta0, x_target)
-        return self.rollout(state, jnp.broadcast_to(state.x_target, (steps, self.chain.ny)))
-
-    def default_target(self, state: ResolvedRateState, policy: str) -> Array:
-        if policy not in DEFAULT_INPUTS:
-            raise ValueError(f"policy must be one of {DEFAULT_INPUTS}, got {policy!r}")
-        if policy == "last":
-            return state.x_target
-        return self.output(state.theta if policy == "current" else self.rest)

@@ -41,6 +41,7 @@ from jax import Array, lax
 from ..._validate import check_finite, check_positive, check_shape, is_concrete
 from ...plants.chain import Chain
 from .coherence import coherence
+from .kinematic import KinematicController
 from .target_manifold import (
     TargetManifold,
     box_constrained_target_update,
@@ -61,9 +62,6 @@ PROJECTION_RADIUS = 0.01
 
 #: The fraction of each joint's range that theta_T keeps from the joint limits.
 TARGET_MARGIN = 0.01
-
-#: Default-input policies when the target is lost (section 3.9).
-DEFAULT_INPUTS = ("last", "current", "rest")
 
 
 def _scalar(value) -> Array:
@@ -95,7 +93,7 @@ class MultirefState(eqx.Module):
     steps: Array
 
 
-class MultiReferential(eqx.Module):
+class MultiReferential(KinematicController):
     """Hersch-Billard's controller: two coherent VITEs on theta and x (eqs. 19-27).
 
     Fields:
@@ -181,14 +179,6 @@ class MultiReferential(eqx.Module):
         return self.manifold.chain
 
     @property
-    def lower(self) -> Array:
-        return self.manifold.chain.lower
-
-    @property
-    def upper(self) -> Array:
-        return self.manifold.chain.upper
-
-    @property
     def target_box(self) -> tuple[Array, Array]:
         """(lower, upper) (n,) each [rad]: the box theta_T moves in (`target_margin`)."""
         margin = self.target_margin * (self.upper - self.lower)
@@ -201,10 +191,6 @@ class MultiReferential(eqx.Module):
         farther out; forcing it into `target_box` would pull it off the manifold."""
         lower, upper = self.target_box
         return jnp.minimum(lower, theta_target), jnp.maximum(upper, theta_target)
-
-    def output(self, theta: Array) -> Array:
-        """x = K(theta) (m,) [m], eq. (26)."""
-        return self.chain.fk(theta)[jnp.asarray(self.chain.task_axes)]
 
     def weights(self, theta: Array, gamma: Array) -> tuple[Array, Array]:
         """(w_theta_inv (n,), w_x_inv (m,)) at theta, in metres: eq. (28) (or gamma base
@@ -226,19 +212,13 @@ class MultiReferential(eqx.Module):
         """The state at rest (or moving with theta_dot0 [rad/step]) at theta0 (n,) [rad],
         with theta_T = `closest_target` of x_target (m,) [m] and theta0 (section
         3.4). Raises ValueError for wrong shapes or non-finite values."""
-        theta0 = self._vector("theta0", theta0, self.chain.nq)
-        x_target = self._vector("x_target", x_target, self.chain.ny)
-        theta_dot0 = (
-            jnp.zeros_like(theta0)
-            if theta_dot0 is None
-            else self._vector("theta_dot0", theta_dot0, self.chain.nq)
-        )
+        theta0, x_target, theta_dot0, x_dot0 = self._start(theta0, x_target, theta_dot0)
         theta_target, found = self.closest_target(x_target, theta0)
         false = jnp.zeros((), bool)
         return MultirefState(
             theta0,
             theta_dot0,
-            self.chain.output_jacobian(theta0) @ theta_dot0,
+            x_dot0,
             theta_target,
             x_target,
             self.gamma,
@@ -349,47 +329,6 @@ class MultiReferential(eqx.Module):
         x_target = jnp.asarray(x_target, jnp.float64)
         xd_target = jnp.zeros_like(x_target) if xd_target is None else xd_target
         return self.advance(self.retarget(state, x_target), x_target, xd_target)
-
-    def rollout(self, state: MultirefState, x_targets, xd_targets=None) -> MultirefState:
-        """Steps toward a target sequence x_targets (steps, m) [m] (velocities
-        (steps, m) [m/step], default 0), by `lax.scan`. Returns the states after each
-        step, stacked (steps, ...)."""
-        x_targets = jnp.asarray(x_targets, jnp.float64)
-        if x_targets.ndim != 2 or x_targets.shape[1] != self.chain.ny:
-            raise ValueError(
-                f"x_targets must be (steps, {self.chain.ny}), got shape {x_targets.shape}"
-            )
-        xd_targets = jnp.zeros_like(x_targets) if xd_targets is None else xd_targets
-        check_shape("xd_targets", xd_targets, x_targets.shape)
-
-        def one(state, target):
-            state = self.step(state, *target)
-            return state, state
-
-        return lax.scan(one, state, (x_targets, jnp.asarray(xd_targets, jnp.float64)))[1]
-
-    def reach(self, theta0, x_target, steps: int) -> MultirefState:
-        """A reach to a fixed x_target from rest at theta0: the states after steps
-        1..steps (steps, ...)."""
-        if not (isinstance(steps, int | np.integer) and steps >= 1):
-            raise ValueError(f"steps must be a positive integer, got {steps!r}")
-        state = self.init(theta0, x_target)
-        return self.rollout(state, jnp.broadcast_to(state.x_target, (steps, self.chain.ny)))
-
-    def default_target(self, state: MultirefState, policy: str) -> Array:
-        """The input when the target is lost (section 3.9): "last" the last target,
-        "current" the current hand position K(theta), "rest" K(rest)."""
-        if policy not in DEFAULT_INPUTS:
-            raise ValueError(f"policy must be one of {DEFAULT_INPUTS}, got {policy!r}")
-        if policy == "last":
-            return state.x_target
-        return self.output(state.theta if policy == "current" else self.rest)
-
-    def _vector(self, name: str, value, n: int) -> Array:
-        value = jnp.asarray(value, jnp.float64)
-        check_shape(name, value, (n,))
-        check_finite(name, value)
-        return value
 
 
 def reach_error(controller: MultiReferential, states: MultirefState, x_target) -> Array:

@@ -36,7 +36,8 @@ from ..._validate import check_finite, check_positive, check_shape
 from ...task import Task
 from ..compose.cascade import AbstractOuterController
 from ..compose.multirate import CommandSegment
-from .controller import DEFAULT_INPUTS, MultirefState
+from .controller import MultirefState
+from .kinematic import DEFAULT_INPUTS
 
 #: The seed's command rate [s] (20 Hz, section 4) and steps per command (Fig. 10: a
 #: step is about 7 ms).
@@ -55,8 +56,8 @@ class PlannerState(eqx.Module):
 class MultirefPlanner(AbstractOuterController):
     """The multi-referential controller as an outer level: y = [q, qd] -> CommandSegment.
 
-    Fields: `controller` (a `MultiReferential`, or any controller with its
-    init/step/output interface and a state with theta, theta_dot),
+    Fields: `controller` (a `MultiReferential`, or any `KinematicController` whose
+    state has theta, theta_dot),
     `command_period` [s], `steps_per_command` (static), `feedback` (static, see the
     module docstring). The task must be an output-space task (hand targets [m]);
     its target velocity [m/s] is passed on per step.

@@ -229,61 +229,124 @@ def _target_velocity(chain, theta_target, theta, x_target, xd_target, tau):
     return right_inverse_apply(jac, jac @ offset + correction) - offset
 
 
-def box_constrained_step(jacobian, offset, correction, lower_step, upper_step, passes=None):
-    """The step d (n,) minimizing |offset + d|^2 u.c. J d = correction and
-    lower_step <= d <= upper_step, by an active-set method with at most `passes` passes.
+def _face_solve(jacobian, offset, correction, fixed, value):
+    """The minimizer of |offset + d|^2 u.c. J d = correction with the `fixed` joints held
+    at `value`: y = (J_f J_f^T)^-1 (J_f offset_f + correction - J_F d_F), d_f = J_f^T y -
+    offset_f (`right_inverse_apply`). Returns (d, y)."""
+    free = jacobian * ~fixed
+    moved = jnp.where(fixed, 0.0, offset)
+    rhs = free @ moved + correction - jacobian @ jnp.where(fixed, value, 0.0)
+    dual = right_inverse_apply(free, rhs, solution=False)
+    return jnp.where(fixed, value, free.T @ dual - moved), dual
 
-    Without the box the minimizer is J^+ (J offset + correction) - offset (eq. 18's
-    derivation). Each pass solves for the free joints with the fixed joints' columns of
-    J removed and their motion moved to the right-hand side (y = (J_f J_f^T)^-1 (J_f
-    offset_f + correction - J_F d_F), d_f = J_f^T y - offset_f), then changes the active
-    set by one joint: the free joint whose step leaves the box farthest is fixed at the
-    bound it crossed (while more than m joints are free); if none is, the fixed joint
-    whose KKT multiplier has the wrong sign by most is released (the reduced gradient
-    g = offset + d - J^T y points into the box: g > 0 at an upper bound, g < 0 at a
-    lower one). A pass that changes nothing leaves the exact minimizer and ends the
-    passes (a `lax.while_loop`: under vmap a batch runs as many passes as its slowest
-    row; most steps of a reach need none); `passes` (default 2 n) bounds the work,
-    and the step is clipped to the box at the end, so it never leaves it. Without a
-    step-length rule the method can cycle: it is exact where the minimizer holds at
-    most one joint at a bound (tested against an enumeration of the QP's faces), and
-    not always where it holds more (the step is then inside the box but suboptimal or
-    off eq. 16, and the drift guard corrects theta_T).
-    jacobian (m, n), offset (n,), correction (m,), bounds (n,). Pure JAX.
-    """
-    n = offset.shape[-1]
+
+def _wrong_signs(jacobian, offset, step, dual, fixed, at_upper):
+    """How far each fixed joint's KKT multiplier has the wrong sign (> 0: wrong), from
+    the reduced gradient g = offset + d - J^T y, which must point out of the box (g <= 0
+    at an upper bound, g >= 0 at a lower one); 0 for the free joints."""
+    gradient = offset + step - jacobian.T @ dual
+    return jnp.where(fixed, jnp.where(at_upper, gradient, -gradient), 0.0)
+
+
+def feasible_step(jacobian, correction, lower_step, upper_step, passes=None):
+    """A start for `box_constrained_step`: a d (n,) with J d = correction inside the box
+    [lower_step, upper_step], and whether one was found.
+
+    The minimum-norm solution J^+ correction, and where it leaves the box, the same
+    with the joint that leaves it farthest fixed at the bound it crosses (one more per
+    pass, while more than m joints are free; a fixed joint whose multiplier for |d|^2
+    has the wrong sign is released): at most `passes` passes (default 2 n, a
+    `lax.while_loop` that stops at the first pass with nothing to change). found is
+    False where the passes end outside the box (no such d, or the heuristic missed
+    it); d is then their last, unclipped. jacobian (m, n), correction (m,), bounds
+    (n,). Pure JAX."""
+    m, n = jacobian.shape
     passes = 2 * n if passes is None else passes
+    zero = jnp.zeros(n)
 
-    def solve(fixed, value):
-        free = jacobian * ~fixed
-        moved = jnp.where(fixed, 0.0, offset)
-        rhs = free @ moved + correction - jacobian @ value
-        dual = right_inverse_apply(free, rhs, solution=False)
-        return jnp.where(fixed, value, free.T @ dual - moved), dual
+    def decide(fixed, value, step, dual):
+        excess = jnp.where(fixed, 0.0, jnp.maximum(step - upper_step, lower_step - step))
+        wrong = _wrong_signs(jacobian, zero, step, dual, fixed, value >= upper_step)
+        # At least m joints stay free (J_f J_f^T regular).
+        add = (jnp.max(excess) > 0) & (jnp.sum(~fixed) > m)
+        drop = ~add & (jnp.max(wrong) > 0)
+        add_one = jax.nn.one_hot(jnp.argmax(excess), n, dtype=bool) & add
+        return add_one, jax.nn.one_hot(jnp.argmax(wrong), n, dtype=bool) & drop
+
+    def more(carry):
+        *state, count = carry
+        add_one, drop_one = decide(*state)
+        return jnp.any(add_one | drop_one) & (count < passes)
 
     def change(carry):
-        """One pass: fix the joint that leaves the box farthest, or release one."""
-        fixed, value, step, dual, _, count = carry
-        excess = jnp.where(fixed, 0.0, jnp.maximum(step - upper_step, lower_step - step))
-        gradient = offset + step - jacobian.T @ dual
-        wrong = jnp.where(fixed, jnp.where(value >= upper_step, gradient, -gradient), 0.0)
-        # At least m joints stay free (J_f J_f^T regular): where the box leaves fewer,
-        # eq. 16 has no solution inside it, the final clip leaves a drift and the drift
-        # guard (`MultiReferential.retarget`) puts theta_T back on the manifold.
-        room = jnp.sum(~fixed) > jacobian.shape[0]
-        add, drop = (jnp.max(excess) > 0) & room, jnp.max(wrong) > 0
-        add_one = jax.nn.one_hot(jnp.argmax(excess), n, dtype=bool) & add
-        drop_one = jax.nn.one_hot(jnp.argmax(wrong), n, dtype=bool) & ~add & drop
+        fixed, value, step, dual, count = carry
+        add_one, drop_one = decide(fixed, value, step, dual)
         value = jnp.where(add_one, jnp.clip(step, lower_step, upper_step), value)
         fixed = (fixed | add_one) & ~drop_one
         value = jnp.where(fixed, value, 0.0)
-        return fixed, value, *solve(fixed, value), add | drop, count + 1
+        return fixed, value, *_face_solve(jacobian, zero, correction, fixed, value), count + 1
 
-    fixed = jnp.zeros(offset.shape, bool)
-    value = jnp.zeros_like(offset)
-    step, dual = solve(fixed, value)
-    start = (fixed, value, step, dual, jnp.ones((), bool), jnp.zeros((), jnp.int32))
-    step = lax.while_loop(lambda c: c[4] & (c[5] < passes), change, start)[2]
+    fixed = jnp.zeros(n, bool)
+    start = (fixed, zero, *_face_solve(jacobian, zero, correction, fixed, zero), jnp.int32(0))
+    step = lax.while_loop(more, change, start)[2]
+    return step, jnp.all((step >= lower_step) & (step <= upper_step))
+
+
+def box_constrained_step(jacobian, offset, correction, lower_step, upper_step, passes=None):
+    """The step d (n,) minimizing |offset + d|^2 u.c. J d = correction and
+    lower_step <= d <= upper_step: the box-constrained eq. (15)-(16).
+
+    Without the box the minimizer is J^+ (J offset + correction) - offset (eq. 18's
+    derivation). With it, a primal active-set method (Nocedal & Wright 2006, Algorithm
+    16.3) from the feasible start of `feasible_step`: each pass solves the face of the
+    fixed joints (`_face_solve`) and moves from d toward its minimizer until the first
+    free joint meets its bound (the ratio test), which is then fixed there (while more
+    than m joints are free); at the face's minimizer it releases the fixed joint whose
+    multiplier has the wrong sign by most, or stops. Every iterate satisfies J d =
+    correction and the box, so where the start is feasible the result is the exact
+    minimizer (tested against an enumeration of the QP's faces, any number of active
+    bounds). Where no feasible start was found, the passes run in the box widened to
+    hold the start and the result is clipped to the box (off eq. 16: the drift guard of
+    `MultiReferential.retarget` then puts theta_T back on the manifold). `passes`
+    (default 3 n) bounds the passes of the `lax.while_loop`, which stops when every
+    row has stopped (under vmap a batch runs as many as its slowest row; most steps of
+    a reach need one). jacobian (m, n), offset (n,), correction (m,), bounds (n,).
+    Pure JAX.
+    """
+    m, n = jacobian.shape
+    passes = 3 * n if passes is None else passes
+    start, _ = feasible_step(jacobian, correction, lower_step, upper_step)
+    lower, upper = jnp.minimum(lower_step, start), jnp.maximum(upper_step, start)
+
+    def more(carry):
+        return ~carry[3] & (carry[4] < passes)
+
+    def one_pass(carry):
+        fixed, at_upper, step, _, count = carry
+        target, dual = _face_solve(jacobian, offset, correction, fixed, step)
+        direction = target - step
+        ratios = jnp.where(
+            fixed | (direction == 0),
+            jnp.inf,
+            jnp.where(direction > 0, upper - step, lower - step) / direction,
+        )
+        blocking = jnp.argmin(ratios)
+        blocked = ratios[blocking] < 1
+        # Blocked: move to the first bound met and fix that joint there (or stop where m
+        # joints are left free). At the face's minimizer: release a wrong-signed joint.
+        meets = jax.nn.one_hot(blocking, n, dtype=bool) & blocked
+        bound = jnp.where(direction > 0, upper, lower)
+        moved = jnp.where(meets, bound, step + jnp.minimum(ratios[blocking], 1.0) * direction)
+        wrong = _wrong_signs(jacobian, offset, target, dual, fixed, at_upper)
+        release = jax.nn.one_hot(jnp.argmax(wrong), n, dtype=bool) & ~blocked & (jnp.max(wrong) > 0)
+        room = jnp.sum(~fixed) > m
+        fixed = (fixed | (meets & room)) & ~release
+        at_upper = jnp.where(meets, direction > 0, at_upper)
+        done = (blocked & ~room) | (~blocked & ~jnp.any(release))
+        return fixed, at_upper, jnp.where(blocked, moved, target), done, count + 1
+
+    no = jnp.zeros(n, bool)
+    step = lax.while_loop(more, one_pass, (no, no, start, jnp.zeros((), bool), jnp.int32(0)))[2]
     return jnp.clip(step, lower_step, upper_step)
 
 
