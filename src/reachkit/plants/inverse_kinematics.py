@@ -114,16 +114,6 @@ def _check_hoap2_structure(chain: Chain) -> None:
         )
 
 
-def _rotation_y(angle: Array) -> Array:
-    c, s = jnp.cos(angle), jnp.sin(angle)
-    return jnp.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-
-
-def _rotation_z(angle: Array) -> Array:
-    c, s = jnp.cos(angle), jnp.sin(angle)
-    return jnp.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
 def swivel_basis(axis: Array) -> tuple[Array, Array]:
     """Unit vectors (a, b), (3,) each, with (axis, a, b) a right-handed orthonormal frame.
 
@@ -153,9 +143,13 @@ def _hoap2_solutions(l1: Array, l2: Array, position: Array, swivel: Array) -> Ar
         cos2 = q2_cos_sign * jnp.sqrt(1.0 - dy**2)
         q2 = jnp.arctan2(dy, cos2)
         q1 = jnp.arctan2(-direction[2] * cos2, direction[0] * cos2)
-        local = (_rotation_y(q1) @ _rotation_z(q2)).T @ position
+        # The hand in the upper arm's frame, (R_y(q1) R_z(q2))^T position, written out
+        # (its y and z components): batched 3 x 3 products are slow under vmap.
+        c1, s1, c2, s2 = jnp.cos(q1), jnp.sin(q1), jnp.cos(q2), jnp.sin(q2)
+        local_y = c2 * position[1] - s2 * (c1 * position[0] - s1 * position[2])
+        local_z = s1 * position[0] + c1 * position[2]
         vz = -l2 * jnp.sin(q4)
-        q3 = jnp.arctan2(-local[1] * vz, local[2] * vz)
+        q3 = jnp.arctan2(-local_y * vz, local_z * vz)
         return jnp.stack([q1, q2, q3, q4])
 
     signs = jnp.array([1.0, -1.0, 1.0, -1.0])

@@ -19,14 +19,21 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from reachkit.control.multiref.coherence import coherence, jm_sharp
+from reachkit.control.multiref.coherence import (
+    coherence,
+    damped_least_squares,
+    jm_sharp,
+    weighted_norm,
+)
 
 EPS = float(np.finfo(float).eps)
+TINY = float(np.finfo(float).tiny)  # the smallest normal float
 TOL_FACTOR = 20.0
 SHAPES = [(3, 4), (2, 5)]
 
 eq14 = jax.jit(coherence)
 eq13 = jax.jit(functools.partial(coherence, form="eq13"))
+dls = jax.jit(damped_least_squares)
 
 
 @st.composite
@@ -94,7 +101,9 @@ def test_solution_solves_the_kkt_system_of_eqs_9_to_11(problem):
     size_n = np.linalg.norm(w_theta, 2) + np.linalg.norm(J, 2) ** 2 * np.linalg.norm(w_x, 2)
     assert np.linalg.norm(residual_11) <= size_n * _tolerance(J, cond_n, cond_m, scale=scale)
     coherent_gap = np.abs(x - J @ theta)
-    assert np.all(coherent_gap <= 4 * n * EPS * (np.abs(J) @ np.abs(theta)))
+    # Round-off of two dot products, plus up to TINY per product where XLA flushes a
+    # subnormal result to zero (the standard model with underflow, Higham 2.8).
+    assert np.all(coherent_gap <= 4 * n * EPS * (np.abs(J) @ np.abs(theta)) + 2 * n * TINY)
 
 
 @settings(max_examples=40, deadline=None)
@@ -209,3 +218,83 @@ def test_undefined_forms_raise():
         coherence(*GOOD[:3], jnp.zeros(4), jnp.ones(3), form="eq13")
     with pytest.raises(ValueError, match="form must be one of"):
         coherence(*GOOD, form="eq15")
+
+
+# ---------------------------------------------------------------- eq. (29), eq. (6)'s norm
+
+
+@settings(max_examples=40, deadline=None)
+@given(problems(), st.floats(1e-3, 1.0))
+def test_damped_least_squares_is_the_corrected_eq_29(problem, damping):
+    """J^T (eps I_m + J J^T)^-1 x_dot against NumPy's (eps I_n + J^T J)^-1 J^T x_dot: the
+    gap is at most the two solves' forward-error bounds (cond of each Gram matrix); and
+    it is coherence with theta_dot_d = 0, W_theta = I, W_x^-1 = eps I (the same m x m
+    system, so the same round-off bound)."""
+    J, _, xd, _, _ = problem
+    m, n = J.shape
+    theta = np.asarray(dls(J, xd, damping))
+    reference = np.linalg.solve(damping * np.eye(n) + J.T @ J, J.T @ xd)
+    cond_m = np.linalg.cond(damping * np.eye(m) + J @ J.T)
+    cond_n = np.linalg.cond(damping * np.eye(n) + J.T @ J)
+    tol = _tolerance(J, cond_m, cond_n, scale=np.linalg.norm(reference))
+    assert np.linalg.norm(theta - reference) <= tol
+    via_coherence, _ = eq14(J, np.zeros(n), xd, np.ones(n), np.full(m, damping))
+    tol = _tolerance(J, cond_m, scale=np.linalg.norm(theta))
+    assert np.linalg.norm(theta - np.asarray(via_coherence)) <= tol
+
+
+def test_damped_least_squares_rejects_bad_inputs():
+    J = np.eye(3, 4)
+    with pytest.raises(ValueError, match="matrix"):
+        damped_least_squares(np.zeros(4), np.zeros(3), 0.1)
+    with pytest.raises(ValueError, match="x_dot must have shape"):
+        damped_least_squares(J, np.zeros(4), 0.1)
+    with pytest.raises(ValueError, match="jacobian must be finite"):
+        damped_least_squares(np.full((3, 4), np.nan), np.zeros(3), 0.1)
+    with pytest.raises(ValueError, match="damping must be positive"):
+        damped_least_squares(J, np.zeros(3), 0.0)
+    with pytest.raises(ValueError, match="damping must be a scalar"):
+        damped_least_squares(J, np.zeros(3), np.ones(3))
+
+
+def test_weighted_norm_closed_form_and_batch():
+    """sqrt(4 * 1 + 1 * 4 + 2 * 9) = sqrt(26); a batch is the rows' norms."""
+    value = weighted_norm([1.0, 2.0], [3.0], [4.0, 1.0], [2.0])
+    assert float(value) == pytest.approx(np.sqrt(26.0), rel=4 * EPS)
+    batch = weighted_norm([[1.0, 2.0], [0.0, 0.0]], [[3.0], [1.0]], [4.0, 1.0], [2.0])
+    np.testing.assert_allclose(batch, [np.sqrt(26.0), np.sqrt(2.0)], rtol=4 * EPS)
+
+
+@settings(max_examples=40, deadline=None)
+@given(problems())
+def test_coherence_is_a_w_orthogonal_projection(problem):
+    """With W = diag(1 / w_inv): |(theta_dot, J theta_dot)|_W <= |(theta_dot_d, x_dot_d)|_W,
+    and Pythagoras |d|_W^2 = |p|_W^2 + |d - p|_W^2 (the residual is W-orthogonal to the
+    coherent subspace), within the solve's forward-error bound times |d|_W^2."""
+    J, thd, xd, wt, wx = problem
+    theta, x = map(np.asarray, eq14(*problem))
+    w_theta, w_x = 1 / wt, 1 / wx
+    desired = float(weighted_norm(thd, xd, w_theta, w_x))
+    projected = float(weighted_norm(theta, x, w_theta, w_x))
+    residual = float(weighted_norm(thd - theta, xd - x, w_theta, w_x))
+    # A forward error delta in theta_dot changes a squared W-norm by at most
+    # 2 |d|_W |W|^(1/2) (1 + |J|) delta.
+    size = np.sqrt(max(w_theta.max(), w_x.max())) * (1 + np.linalg.norm(J, 2))
+    delta = _tolerance(J, *_conds(J, wt, wx), scale=np.linalg.norm(thd) + np.linalg.norm(xd))
+    slack = 2 * desired * size * delta + 8 * EPS * desired**2
+    assert projected**2 <= desired**2 + slack
+    assert abs(desired**2 - projected**2 - residual**2) <= 3 * slack
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (([1.0], [1.0], [1.0, 1.0], [1.0]), "same last axis"),
+        ((1.0, [1.0], 1.0, [1.0]), "same last axis"),
+        (([1.0], [1.0], [-1.0], [1.0]), "w_theta must be >= 0"),
+        (([1.0], [np.inf], [1.0], [1.0]), "x_dot must be finite"),
+    ],
+)
+def test_weighted_norm_rejects_bad_inputs(args, message):
+    with pytest.raises(ValueError, match=message):
+        weighted_norm(*args)

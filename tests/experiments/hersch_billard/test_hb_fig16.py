@@ -1,6 +1,6 @@
 """Hersch-Billard Fig. 16 (experiment hb-fig16): a force pulse on the cascaded arm.
 
-Fast: the tracker gains' closed form and the RK4 amplification of the frozen PD loop
+Fast: the experiment's tracker gains' closed form and the RK4 amplification of the frozen PD loop
 against NumPy. Slow (the quick run compiles a 1 kHz rollout of the whole cascade,
 about 25 s unloaded): the invariants, and that the checks fail without the push."""
 
@@ -13,11 +13,8 @@ import numpy as np
 import pytest
 
 import reachkit.experiments.hersch_billard.hb_fig16  # noqa: F401  (registers hb-fig16)
-from reachkit.experiments.hersch_billard.hb_fig16 import (
-    HBFig16,
-    rk4_amplification,
-    tracker_gains,
-)
+from reachkit.control.baselines.pd import inertia_scaled_gains
+from reachkit.experiments.hersch_billard.hb_fig16 import HBFig16, rk4_amplification
 
 ID = "hb-fig16"
 CHECK_NAMES = {
@@ -34,8 +31,8 @@ def setup():
     experiment = HBFig16()
     arm = experiment.arm()
     theta0 = np.deg2rad(np.asarray(experiment.theta0))
-    kp, kd = tracker_gains(arm, theta0, experiment.omega, experiment.zeta)
-    return experiment, arm, theta0, kp, kd
+    kp, kd = inertia_scaled_gains(arm, theta0, experiment.omega, experiment.zeta)
+    return experiment, arm, theta0, np.asarray(kp), np.asarray(kd)
 
 
 def test_gains_give_each_decoupled_joint_the_chosen_frequency_and_damping(setup):

@@ -10,7 +10,7 @@ import pytest
 
 import reachkit.experiments.hersch_billard.hb_fig7  # noqa: F401  (registers hb-fig7)
 from reachkit.experiments import ExperimentConfig
-from reachkit.experiments.hersch_billard.hb_fig7 import HBFig7
+from reachkit.experiments.hersch_billard.hb_fig7 import FIG8_NAME, HBFig7
 
 ID = "hb-fig7"
 INVARIANTS = {
@@ -25,6 +25,7 @@ SEEDS = {
     "Fig. 7 onset of failures, metres, base 0.1 / lever lengths",
     "decaying gamma removes the failures",
     "eq. (36) holds with J^T at the failures",
+    "Fig. 8: unreached targets around the downward stretched arm",
 }
 
 
@@ -54,6 +55,27 @@ def test_failure_ratios_recomputed_from_the_reached_flags(arrays):
     assert arrays["starts"].shape == (n, 4)
     # the criterion leaves room: max_steps is over 10 lone-VITE settling times
     assert max_steps > 10 * int(arrays["settling_steps"])
+
+
+def test_fig8_check_measures_where_the_unreached_targets_lie(arrays):
+    """With the attractor variant's failures replaced by the targets nearest the
+    downward stretched hand (0, 0, -0.201) m, the measured fraction is 1 and the check
+    passes; with the farthest ones it is 0 and fails; with none it is NaN."""
+    experiment = HBFig7()
+    distance = np.linalg.norm(arrays["targets"] - [0.0, 0.0, -0.201], axis=1)
+    rows = [row for _, row in experiment._fig8_rows(arrays, experiment.attractor_variant)]
+    assert rows  # the quick run holds some of fig8_gammas
+    order = np.argsort(distance)
+    for chosen, measured in ((order[:5], 1.0), (order[-5:], 0.0), (order[:0], None)):
+        reached = arrays["reached"].copy()
+        reached[:, rows] = True
+        reached[np.ix_(chosen, rows)] = False
+        check = experiment._fig8_check(dict(arrays, reached=reached))
+        assert check.name == FIG8_NAME
+        if measured is None:
+            assert np.isnan(check.measured) and not check.passed
+        else:
+            assert check.measured == measured and check.passed == (measured == 1.0)
 
 
 def test_runs_cover_every_variant_and_the_decay():

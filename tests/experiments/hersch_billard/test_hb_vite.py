@@ -75,7 +75,7 @@ def test_printed_eq_29_is_undefined_and_the_corrected_one_holds():
 
 def test_checks_fail_on_a_wrong_prediction_or_a_wrong_dls(arrays):
     """The invariants can fail: a flipped overshoot prediction and a coherence gap above
-    its bound are caught."""
+    its bound are caught, and so is a damped_least_squares gap alone."""
     experiment = HBVite()
     wrong = dict(arrays)
     wrong["discrete_predicted"] = ~arrays["discrete_predicted"]
@@ -85,3 +85,8 @@ def test_checks_fail_on_a_wrong_prediction_or_a_wrong_dls(arrays):
         "discrete overshoot iff the derived condition fails",
         "coherence gives the DLS inverse (eq. 14 -> eq. 29)",
     } <= failed
+    wrong_dls = dict(arrays, dls_gap=2 * arrays["coherence_bound"])
+    failed = {
+        c.name for c in experiment.checks(wrong_dls) if c.kind == "invariant" and not c.passed
+    }
+    assert failed == {"coherence gives the DLS inverse (eq. 14 -> eq. 29)"}

@@ -19,7 +19,9 @@ Seed map (the experiments are in `reachkit.experiments.hersch_billard`):
   alone: `reachkit.control.multiref.vite.Vite.step`, `reachkit.control.multiref.vite.Vite.rollout`.
 - Eqs. (6)-(14), coherence enforcement (section 3.3; eq. (14) proved in the
   Appendix): `reachkit.control.multiref.coherence.coherence` (form="eq13" or "eq14");
-  eq. (29), the damped least-squares special case, is a test of it.
+  eq. (6)'s norm: `reachkit.control.multiref.coherence.weighted_norm`; eq. (29), the
+  damped least-squares special case (corrected: the seed's product is undefined for
+  n != m): `reachkit.control.multiref.coherence.damped_least_squares`.
 - Eq. (28), joint-limit avoidance by weight modulation (section 3.6, Fig. 4):
   `reachkit.control.multiref.weights.joint_limit_modulation`,
   `reachkit.control.multiref.weights.inverse_joint_weights`; the link-length scaling
@@ -70,9 +72,12 @@ Seed map (the experiments are in `reachkit.experiments.hersch_billard`):
 """
 
 from .coherence import coherence as coherence
+from .coherence import damped_least_squares as damped_least_squares
 from .coherence import jm_sharp as jm_sharp
+from .coherence import weighted_norm as weighted_norm
 from .controller import MultiReferential as MultiReferential
 from .controller import MultirefState as MultirefState
+from .kinematic import KinematicController as KinematicController
 from .planner import CommandStream as CommandStream
 from .planner import MultirefPlanner as MultirefPlanner
 from .target_manifold import GuardedUpdate as GuardedUpdate

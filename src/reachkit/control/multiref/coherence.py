@@ -17,6 +17,11 @@ The weights are diagonal (section 3.3) and given by their inverses, the diagonal
 inverse weight is an infinite weight: `w_theta_inv = 0` is the pure joint controller
 (theta_dot = theta_dot_d), `w_x_inv = 0` the pure Cartesian one
 (J theta_dot = x_dot_d), the two limits section 3.3 reaches through eq. 14.
+
+Also here: eq. (6)'s weighted norm (`weighted_norm`), in which `coherence` is the
+W-orthogonal projection onto the coherent pairs, and eq. (29)'s damped least-squares
+inverse (`damped_least_squares`), the special case theta_dot_d = 0, W_theta = I,
+W_x^-1 = damping I.
 """
 
 from __future__ import annotations
@@ -124,6 +129,80 @@ def _eq13(J, theta_dot_d, x_dot_d, w_theta_inv, w_x_inv) -> Array:
 
 
 _SOLVERS = {"eq14": _eq14, "eq13": _eq13}
+
+
+def damped_least_squares(jacobian: ArrayLike, x_dot: ArrayLike, damping: float) -> Array:
+    """theta_dot = J^T (damping I_m + J J^T)^-1 x_dot, Hersch-Billard eq. (29) corrected.
+
+    The seed prints J^* = (eps I_n + J^T J)^-1 J, an n x n matrix times the m x n J,
+    undefined for n != m; the damped least-squares inverse is
+    (eps I_n + J^T J)^-1 J^T = J^T (eps I_m + J J^T)^-1 (n x m), computed here by the
+    m x m form (Cholesky, `reachkit._linalg.spd_solve`). It minimizes
+    |J theta_dot - x_dot|^2 + damping |theta_dot|^2, and equals
+    `coherence(J, 0, x_dot, ones(n), full(m, damping))` (section 3.7).
+
+    Args:
+        jacobian: J (m, n) [m/rad].
+        x_dot: (m,) desired end-effector velocity [m/s] (or displacement per step [m]).
+        damping: eps > 0 [m^2/rad^2]; the Gram matrix is positive definite for any J.
+
+    Returns:
+        theta_dot (n,) [rad/s] (or [rad] per step).
+
+    Raises ValueError for a jacobian that is not a finite matrix, an x_dot not finite of
+    shape (m,), or a damping that is not a finite scalar > 0.
+    """
+    J = jnp.asarray(jacobian, dtype=float)
+    if J.ndim != 2:
+        raise ValueError(f"jacobian must be a matrix (m, n), got shape {J.shape}")
+    check_finite("jacobian", J)
+    check_shape("x_dot", x_dot, (J.shape[0],))
+    check_finite("x_dot", x_dot)
+    if np.ndim(damping) != 0:
+        raise ValueError(f"damping must be a scalar, got shape {np.shape(damping)}")
+    check_finite("damping", damping)
+    check_positive("damping", damping)
+    gram = damping * jnp.eye(J.shape[0]) + J @ J.T
+    return J.T @ spd_solve(gram, jnp.asarray(x_dot, dtype=float))
+
+
+def weighted_norm(
+    theta_dot: ArrayLike, x_dot: ArrayLike, w_theta: ArrayLike, w_x: ArrayLike
+) -> Array:
+    """|(theta_dot, x_dot)|_W = sqrt(theta_dot^T W_theta theta_dot + x_dot^T W_x x_dot),
+    the norm of Hersch-Billard eq. (6) (its cost is half its square).
+
+    The weights are the diagonals W_theta (n,) and W_x (m,) themselves (not their
+    inverses, unlike `coherence`), finite and >= 0. `coherence` is the W-orthogonal
+    projection onto the coherent pairs (a, J a), so it does not increase this norm:
+    |(theta_dot, J theta_dot)|_W <= |(theta_dot_d, x_dot_d)|_W.
+
+    Args:
+        theta_dot: (..., n) joint velocities [rad/s] (or displacements [rad]).
+        x_dot: (..., m) end-effector velocities [m/s] (or displacements [m]).
+        w_theta: (..., n) diagonal of W_theta [cost per rad^2].
+        w_x: (..., m) diagonal of W_x [cost per m^2].
+
+    Returns:
+        The norm (...,) over the broadcast leading axes [sqrt(cost)].
+
+    Raises ValueError for non-finite inputs, negative weights, or a weight whose last
+    axis does not match its velocity's.
+    """
+    pairs = (("theta_dot", theta_dot, "w_theta", w_theta), ("x_dot", x_dot, "w_x", w_x))
+    for name, velocity, weight_name, weight in pairs:
+        check_finite(name, velocity)
+        check_finite(weight_name, weight)
+        if np.ndim(velocity) < 1 or np.shape(weight)[-1:] != np.shape(velocity)[-1:]:
+            raise ValueError(
+                f"{name} (..., k) and {weight_name} (..., k) need the same last axis, got "
+                f"shapes {np.shape(velocity)} and {np.shape(weight)}"
+            )
+        if is_concrete(weight) and not np.all(np.asarray(weight) >= 0):
+            raise ValueError(f"{weight_name} must be >= 0 (weights), got {np.asarray(weight)}")
+    joint = jnp.sum(jnp.asarray(w_theta, float) * jnp.asarray(theta_dot, float) ** 2, axis=-1)
+    task = jnp.sum(jnp.asarray(w_x, float) * jnp.asarray(x_dot, float) ** 2, axis=-1)
+    return jnp.sqrt(joint + task)
 
 
 def _check_inputs(jacobian, theta_dot_d, x_dot_d, w_theta_inv, w_x_inv) -> tuple[Array, ...]:

@@ -41,6 +41,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from ... import plants
+from ...control.multiref.coherence import weighted_norm
 from ...control.multiref.controller import MultiReferential
 from ...control.multiref.target_manifold import analytic_manifold
 from ..base import (
@@ -193,14 +194,13 @@ class HBFig15(Experiment):
         delta = result["jump_velocity"] - result["no_jump_velocity"]
         w_theta, w_x = result["w_theta"], result["w_x"]
         x_delta = np.einsum("kmn,kn->km", result["jacobian"], delta)
-        lhs = np.sum(w_theta * delta**2, axis=1) + np.sum(w_x * x_delta**2, axis=1)
         target_jump = result["theta_target_new"] - result["theta_target_old"]
         hand_jump = np.diff(result["targets"], axis=0)
         gain = float(result["tau"] * result["alpha"] * result["beta"])
-        rhs = gain**2 * (
-            np.sum(w_theta * target_jump**2, axis=1) + np.sum(w_x * hand_jump**2, axis=1)
+        velocity_change = weighted_norm(delta, x_delta, w_theta, w_x)
+        return np.asarray(
+            velocity_change / (gain * weighted_norm(target_jump, hand_jump, w_theta, w_x))
         )
-        return np.sqrt(lhs / rhs)
 
     def checks(self, result: Result) -> list[Check]:
         """Invariants: finite, no joint stop, theta_T re-initialized at each jump, the

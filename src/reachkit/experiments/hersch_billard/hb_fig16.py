@@ -12,8 +12,9 @@ Tracker. `JointPDTracker` rather than computed torque: it is the robot's own pos
 loop (section 4) and needs no inverse dynamics in the loop; M(q) of `hoap2_arm` is
 regular only through the armature (`hoap2_arm(armature=...)`), and computed torque
 would cancel the very inertia the force acts on. Gains per joint from M(q0)'s
-diagonal for a closed-loop natural frequency omega and damping zeta:
-kp_i = M_ii omega^2, kd_i = 2 zeta omega M_ii. With exact gravity compensation its
+diagonal for a closed-loop natural frequency omega and damping zeta
+(`reachkit.control.baselines.pd.inertia_scaled_gains`): kp_i = M_ii omega^2,
+kd_i = 2 zeta omega M_ii. With exact gravity compensation its
 steady-state error at rest is zero. RK4 stability at dt: with M frozen at each
 visited configuration (bias forces are quadratic in qd and gravity is compensated
 exactly) the loop is x' = A x, A = [[0, I], [-M^-1 Kp, -M^-1 Kd]]; RK4 damps every
@@ -44,7 +45,7 @@ from matplotlib.figure import Figure
 
 from ... import plants
 from ...analysis.reach_metrics import time_to_reach
-from ...control.baselines.pd import JointPDTracker
+from ...control.baselines.pd import JointPDTracker, inertia_scaled_gains
 from ...control.baselines.resolved_rate import ResolvedRate
 from ...control.compose import Cascade, LinearInterpolation, MultiRate
 from ...control.multiref.controller import MultiReferential
@@ -88,14 +89,6 @@ SEED_CLAIM = (
 )
 
 
-def tracker_gains(arm: Chain, q0, omega: float, zeta: float) -> tuple[np.ndarray, np.ndarray]:
-    """Per-joint PD gains (kp [N m / rad], kd [N m s / rad]) (n,) each for a natural
-    frequency omega [rad/s] and damping zeta on M(q0)'s diagonal [kg m^2]:
-    kp = M_ii omega^2, kd = 2 zeta omega M_ii."""
-    inertia = np.diag(np.asarray(arm.mass_matrix(jnp.asarray(q0))))
-    return inertia * omega**2, 2 * zeta * omega * inertia
-
-
 def rk4_amplification(arm: Chain, q, kp, kd, dt: float) -> jax.Array:
     """max |R(lambda dt)| over the eigenvalues lambda of the frozen PD loop at q (n,)
     (module docstring); < 1: RK4 at dt damps every mode."""
@@ -128,7 +121,7 @@ class HBFig16(Experiment):
     -9.81 m/s^2 along z.
 
     Tracker gains: omega = `omega` rad/s, zeta = 1 on M(theta0)'s diagonal
-    (`tracker_gains`). Reach criterion: |x - x_T| <= 1 mm; the tracker's steady-state
+    (`inertia_scaled_gains`). Reach criterion: |x - x_T| <= 1 mm; the tracker's steady-state
     error at rest is zero (exact gravity compensation), so what is left at the end is
     the controllers' own convergence. Quick: the multi-referential cascade alone
     (each controller compiles its own rollout); default and full: all three.
@@ -186,7 +179,7 @@ class HBFig16(Experiment):
             "multiref": MultiReferential(analytic_manifold(arm), length_unit=SEED_LENGTH_UNIT),
             "resolved_rate": ResolvedRate(arm),
         }[name]
-        kp, kd = tracker_gains(arm, theta0, self.omega, self.zeta)
+        kp, kd = inertia_scaled_gains(arm, theta0, self.omega, self.zeta)
         return Cascade(
             MultiRate(MultirefPlanner(outer, feedback=True), every=round(0.05 / self.dt)),
             LinearInterpolation(JointPDTracker(arm, kp, kd)),
@@ -200,7 +193,7 @@ class HBFig16(Experiment):
         x0 = jnp.concatenate([jnp.asarray(theta0), jnp.zeros(arm.nq)])
         task = Task.reach(target, self.horizon)
         steps = round(self.horizon / self.dt)
-        kp, kd = tracker_gains(arm, theta0, self.omega, self.zeta)
+        kp, kd = inertia_scaled_gains(arm, theta0, self.omega, self.zeta)
         names = self.controllers(config.size)
         result: Result = {
             "controllers": np.array(names),
@@ -210,8 +203,8 @@ class HBFig16(Experiment):
             "start": np.asarray(self.start),
             "duration": np.asarray(self.duration),
             "dt": np.asarray(self.dt),
-            "kp": kp,
-            "kd": kd,
+            "kp": np.asarray(kp),
+            "kd": np.asarray(kd),
         }
         amplification = jax.jit(jax.vmap(rk4_amplification, in_axes=(None, 0, None, None, None)))
         for name in names:

@@ -57,6 +57,16 @@ ONSET_CLAIM = (
     "Fig. 7: for a very small gamma all reaching tasks succeed; at gamma = 0.035 "
     "spurious attractors appear"
 )
+FIG8_CLAIM = (
+    "Figure 8 shows the location of the targets that could not be reached. They almost all "
+    "lie in the vicinity of lower boundary of the workspace. The region of unreachable "
+    "targets is centered around a fully downward stretched vertical arm position. As "
+    "illustrated in Fig. 8, this region grows with gamma. (section 5.1, Fig. 8)"
+)
+FIG8_NAME = "Fig. 8: unreached targets around the downward stretched arm"
+#: Our reading of Fig. 8's "almost all" (the seed gives no number): this fraction of
+#: the unreached targets lies nearer the downward stretched hand than half the targets.
+ALMOST_ALL = 0.9
 
 
 @dataclass(frozen=True)
@@ -223,6 +233,53 @@ class HBFig7(Experiment):
         gammas, ratio = self._curve(result, variant)
         return float(gammas[ratio > 0].min()) if np.any(ratio > 0) else np.inf
 
+    def _fig8_rows(self, result: Result, variant: str) -> list[tuple[float, int]]:
+        """(gamma, run index) of the constant-gamma runs of `variant` at `fig8_gammas`
+        that the run holds."""
+        variants, gammas, decays = result["run_variant"], result["run_gamma"], result["run_decay"]
+        rows = []
+        for gamma in self.fig8_gammas:
+            found = np.flatnonzero((variants == variant) & (gammas == gamma) & (decays == 1.0))
+            rows += [(gamma, int(found[0]))] if found.size else []
+        return rows
+
+    def _fig8_check(self, result: Result) -> Check:
+        """Fig. 8's claim beside where the unreached targets of `attractor_variant` (its
+        `fig8_gammas`, pooled) lie relative to the hand of the arm stretched straight
+        down (along gravity, -z), p_down = (0, 0, -(l1 + l2)) from the shoulder."""
+        reach = float(lever_lengths(plants.get("hoap2_arm"))[0])
+        targets = result["targets"]
+        distance = np.linalg.norm(targets - np.array([0.0, 0.0, -reach]), axis=1)
+        median = float(np.median(distance))
+        per_gamma, unreached = [], []
+        for gamma, row in self._fig8_rows(result, self.attractor_variant):
+            failed = ~result["reached"][:, row]
+            unreached.append(failed)
+            spread = f"{1e3 * np.median(distance[failed]):.0f} mm" if failed.any() else "-"
+            per_gamma.append(f"gamma {gamma:g}: {int(failed.sum())} ({spread})")
+        failed = np.any(unreached, axis=0) if unreached else np.zeros(len(targets), bool)
+        if not failed.any():
+            note = "no target unreached in these runs"
+            return seed(FIG8_NAME, FIG8_CLAIM, np.nan, ">=", ALMOST_ALL, note=note)
+        near = float(np.mean(distance[failed] < median))
+        lower = float(np.mean(targets[failed, 2] < 0))
+        radius = float(np.median(np.linalg.norm(targets[failed], axis=1))) / reach
+        return seed(
+            FIG8_NAME,
+            FIG8_CLAIM,
+            near,
+            ">=",
+            ALMOST_ALL,
+            note=f"fraction of the {int(failed.sum())} targets unreached from some start "
+            f"({VARIANT_LABELS[self.attractor_variant]}, gamma in {self.fig8_gammas} where "
+            f"run) nearer p_down = (0, 0, -{reach:g}) m than the median target "
+            f"({1e3 * median:.0f} mm; 0.5 if they lay like all targets); 'almost all' read "
+            f"as >= {ALMOST_ALL}. Unreached per gamma (median distance to p_down): "
+            + "; ".join(per_gamma)
+            + f". Below the shoulder (z < 0): {lower:.2f} of them; median |x_T| / (l1 + l2) "
+            f"= {radius:.2f} (1 on the workspace boundary).",
+        )
+
     def _decay_rows(self, result: Result) -> tuple[int, int]:
         variants, gammas, decays = result["run_variant"], result["run_gamma"], result["run_decay"]
         same = (variants == self.attractor_variant) & (gammas == self.decay_gamma)
@@ -315,6 +372,7 @@ class HBFig7(Experiment):
                 "eq. (33) gives W_theta^-1 J^T W_x",
             )
         )
+        checks.append(self._fig8_check(result))
         return checks
 
     # ------------------------------------------------------------------ output
@@ -353,15 +411,10 @@ class HBFig7(Experiment):
         figure = Figure(figsize=(12, 4), layout="constrained")
         axes = figure.subplots(1, 3)
         targets = result["targets"]
-        variants, gammas = result["run_variant"], result["run_gamma"]
         for variant, marker in zip(("m", self.attractor_variant), ("s", "o"), strict=True):
-            for k, gamma in enumerate(self.fig8_gammas):
-                rows = np.flatnonzero(
-                    (variants == variant) & (gammas == gamma) & (result["run_decay"] == 1.0)
-                )
-                if rows.size == 0:
-                    continue
-                failed = targets[~result["reached"][:, rows[0]]]
+            for gamma, row in self._fig8_rows(result, variant):
+                k = self.fig8_gammas.index(gamma)
+                failed = targets[~result["reached"][:, row]]
                 label = f"gamma {gamma} ({VARIANT_LABELS[variant]})"
                 for axis, (i, j) in zip(axes, ((0, 1), (0, 2), (1, 2)), strict=True):
                     axis.plot(failed[:, i], failed[:, j], marker, color=f"C{k}", label=label)

@@ -10,8 +10,9 @@ the derived condition of `reachkit.control.multiref.vite`).
 Errata: (1) the text says alpha > 4 beta avoids overshoot but uses alpha = 0.08,
 beta = 0.03 throughout, which violate it; (2) eq. (29) prints
 J^* = (eps I_n + J^T J)^-1 J, a product of an n x n matrix with the m x n J; the
-right form is (eps I_n + J^T J)^-1 J^T = J^T (eps I_m + J J^T)^-1, which
-`coherence` gives with theta_dot_d = 0, W_theta = I, W_x^-1 = eps I.
+right form is (eps I_n + J^T J)^-1 J^T = J^T (eps I_m + J J^T)^-1
+(`damped_least_squares`), which `coherence` gives with theta_dot_d = 0, W_theta = I,
+W_x^-1 = eps I.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from matplotlib.figure import Figure
 
 from ... import plants
 from ...control.multiref import Vite, coherence
+from ...control.multiref.coherence import damped_least_squares
 from ...sim.reference import reference_solution
 from ..base import (
     Check,
@@ -97,8 +99,9 @@ def _jacobian(arm, q):
 
 def dls_case(jacobian: np.ndarray, damping: float, x_dot: np.ndarray) -> dict:
     """Eq. (29) at one J (m, n) and eps: whether the printed product is defined, the
-    gap between the two corrected forms and between `coherence` and J^T (eps I + J J^T)^-1
-    x_dot, each with its forward-error bound."""
+    gap between the two corrected forms and those of `coherence` and of
+    `damped_least_squares` (the library's eq. 29) to J^T (eps I + J J^T)^-1 x_dot, each
+    with its forward-error bound."""
     m, n = jacobian.shape
     gram_n = damping * np.eye(n) + jacobian.T @ jacobian
     gram_m = damping * np.eye(m) + jacobian @ jacobian.T
@@ -110,6 +113,7 @@ def dls_case(jacobian: np.ndarray, damping: float, x_dot: np.ndarray) -> dict:
     via_n = np.linalg.solve(gram_n, jacobian.T)
     via_m = jacobian.T @ np.linalg.inv(gram_m)
     theta_dot, _ = coherence(jacobian, np.zeros(n), x_dot, np.ones(n), np.full(m, damping))
+    library = np.asarray(damped_least_squares(jacobian, x_dot, damping))
     expected = via_m @ x_dot
     bound = ERROR_FACTOR * (m + n) * EPS * np.linalg.cond(gram_n)
     return {
@@ -117,6 +121,7 @@ def dls_case(jacobian: np.ndarray, damping: float, x_dot: np.ndarray) -> dict:
         "forms_gap": np.abs(via_n - via_m).max(),
         "forms_bound": bound * np.abs(via_m).max(),
         "coherence_gap": np.abs(np.asarray(theta_dot) - expected).max(),
+        "dls_gap": np.abs(library - expected).max(),
         "coherence_bound": bound * np.abs(expected).max(),
     }
 
@@ -251,9 +256,15 @@ class HBVite(Experiment):
             ),
             invariant(
                 "coherence gives the DLS inverse (eq. 14 -> eq. 29)",
-                "coherence(J, 0, x_dot_d, W_theta^-1 = I, W_x^-1 = eps I) = J^T (eps I + J "
-                "J^T)^-1 x_dot_d within the forward-error bound (gap / bound, worst case)",
-                float((result["coherence_gap"] / result["coherence_bound"]).max()),
+                "coherence(J, 0, x_dot_d, W_theta^-1 = I, W_x^-1 = eps I) and "
+                "damped_least_squares(J, x_dot_d, eps) = J^T (eps I + J J^T)^-1 x_dot_d within "
+                "the forward-error bound (gap / bound, worst case of both)",
+                float(
+                    (
+                        np.fmax(result["coherence_gap"], result["dls_gap"])
+                        / result["coherence_bound"]
+                    ).max()
+                ),
                 "<=",
                 1.0,
             ),
