@@ -12,10 +12,10 @@ LENGTH_UNIT), at gamma = GAMMA (its Fig. 9 gamma).
   (as a sweep's streams run), against `NumpyMultiref.advance`, the same step written
   in NumPy on the same batch: batched closed-form kinematics of hoap2_arm, eq. (14)
   by a batched 3 x 3 `np.linalg.solve`, eq. (27) by `box_constrained_step`, the
-  library's active-set passes (all 2 n, vectorized) with its delta-damped right
-  inverse J^T (J J^T + delta I)^-1 (`right_inverse`). They run alternately in the
-  same process; the row carries their largest disagreement after `steps` steps and
-  the fraction of trajectories that agree within `round_off_bound` (the others are
+  library's active-set passes (vectorized, until no row changes) with its
+  delta-damped right inverse J^T (J J^T + delta I)^-1 (`right_inverse`). They run
+  alternately in the same process; the row carries their largest disagreement after
+  `steps` steps and the fraction of trajectories that agree within `round_off_bound` (the others are
   those where eq. 27's active set fixed two joints: the free Jacobian then loses
   rank, and round-off, not the step, sets the result, `right_inverse`). Ratio =
   reachkit / NumPy per trajectory-step; the threaded ratio (the machine's throughput)
@@ -161,8 +161,8 @@ def _one_hot(index: np.ndarray, n: int, flag: np.ndarray) -> np.ndarray:
 
 
 def feasible_step(jac, correction, lower_step, upper_step):
-    """`target_manifold.feasible_step` batched in NumPy: all 2 n passes (a pass that
-    changes nothing leaves the same state, so this is where the library stops)."""
+    """`target_manifold.feasible_step` batched in NumPy: up to 2 n passes, ending at the
+    first that changes no row (as the library's `lax.while_loop` does)."""
     batch, m, n = jac.shape
     zero = np.zeros((batch, n))
     fixed, value = np.zeros((batch, n), bool), zero.copy()
@@ -173,6 +173,8 @@ def feasible_step(jac, correction, lower_step, upper_step):
         add = (excess.max(axis=1) > 0) & ((~fixed).sum(axis=1) > m)
         add_one = _one_hot(excess.argmax(axis=1), n, add)
         drop_one = _one_hot(wrong.argmax(axis=1), n, ~add & (wrong.max(axis=1) > 0))
+        if not (add_one | drop_one).any():
+            break
         value = np.where(add_one, np.clip(step, lower_step, upper_step), value)
         fixed = (fixed | add_one) & ~drop_one
         value = np.where(fixed, value, 0.0)
@@ -189,9 +191,9 @@ def box_constrained_step(
 ) -> np.ndarray:
     """`target_manifold.box_constrained_step` batched in NumPy: the step d (B, n)
     minimizing |offset + d|^2 u.c. J d = correction, lower_step <= d <= upper_step, by
-    the same primal active set from `feasible_step`'s start (3 n passes, the rows that
-    stopped held), clipped to the box. jac (B, m, n), offset (B, n), correction (B, m),
-    bounds (B, n)."""
+    the same primal active set from `feasible_step`'s start (up to 3 n passes until
+    every row has stopped, the rows that stopped held), clipped to the box. jac (B, m,
+    n), offset (B, n), correction (B, m), bounds (B, n)."""
     batch, m, n = jac.shape
     step = feasible_step(jac, correction, lower_step, upper_step)
     lower, upper = np.minimum(lower_step, step), np.maximum(upper_step, step)
@@ -199,6 +201,8 @@ def box_constrained_step(
     done = np.zeros(batch, bool)
     rows = np.arange(batch)
     for _ in range(3 * n):
+        if done.all():
+            break
         target, dual = _face_solve(jac, offset, correction, fixed, step)
         direction = target - step
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -232,8 +236,7 @@ class NumpyMultiref:
     with W_x^-1 = length_unit^2 I [m^2], eq. (14) by a batched 3 x 3 solve, eq. (25)
     clipped to the joint box, eq. (24) x_dot = J theta_dot, eq. (27) kept inside the
     box around theta_T (`MultiReferential.box_around`) by `box_constrained_step` (as
-    `box_constrained_target_update`; all 2 n passes, where the library stops at the
-    first that changes nothing: the same result). Build it with
+    `box_constrained_target_update`). Build it with
     `of(controller)`.
     """
 
