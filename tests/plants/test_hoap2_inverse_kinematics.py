@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 
 from reachkit.plants import get, load_urdf
 from reachkit.plants.inverse_kinematics import (
+    elbow_signs_within,
     hoap2_inverse_kinematics,
     numerical_inverse_kinematics,
     swivel_basis,
@@ -123,6 +124,31 @@ def test_numerical_inverse_kinematics_on_a_7_dof_chain():
     assert len(converged) >= 4
     assert np.all((converged >= lower) & (converged <= upper))
     assert np.ptp(converged, axis=0).max() > 0.2
+
+
+@jax.jit
+def one_elbow(position, swivel):
+    return hoap2_inverse_kinematics(ARM, position, swivel, (-1,))
+
+
+def test_the_elbow_branches_the_limits_exclude_hold_no_valid_solution():
+    """hoap2_arm's EB range [-115, 0] deg allows q4 <= 0 only: solving for that sign
+    alone gives the first two solutions of each swivel angle exactly, and the other
+    two (q4 >= 0) are never valid, over random reachable targets. An elbow range on
+    both sides keeps both signs."""
+    assert elbow_signs_within(ARM) == (-1,)
+    both = eqx.tree_at(lambda c: c.upper, ARM, ARM.upper.at[3].set(1.0))
+    assert elbow_signs_within(both) == (-1, 1)
+    rng = np.random.default_rng(4)
+    for q in configurations(rng.uniform(0.02, 0.98, (6, 4))):
+        target = fk(jnp.asarray(q))
+        full, valid = (np.asarray(a) for a in analytic(target, SWIVEL))
+        part, part_valid = (np.asarray(a) for a in one_elbow(target, SWIVEL))
+        np.testing.assert_array_equal(part, full[:, :2])
+        np.testing.assert_array_equal(part_valid, valid[:, :2])
+        assert valid[:, :2].any() and not valid[:, 2:].any()
+    with pytest.raises(ValueError, match="elbow_signs"):
+        hoap2_inverse_kinematics(ARM, jnp.ones(3), SWIVEL, (2,))
 
 
 def test_validation():

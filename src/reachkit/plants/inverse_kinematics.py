@@ -127,9 +127,15 @@ def swivel_basis(axis: Array) -> tuple[Array, Array]:
     return a, jnp.cross(axis, a)
 
 
-def _hoap2_solutions(l1: Array, l2: Array, position: Array, swivel: Array) -> Array:
-    """The four joint vectors (4, 4) [rad] that put the hand at `position` with the
-    elbow at swivel angle `swivel`: two elbow signs times two shoulder branches."""
+#: The signs of the elbow angle q4 (EB) of the two elbow branches.
+ELBOW_SIGNS = (-1, 1)
+
+
+def _hoap2_solutions(
+    l1: Array, l2: Array, position: Array, swivel: Array, elbow_signs: tuple[int, ...]
+) -> Array:
+    """The joint vectors (2 k, 4) [rad] that put the hand at `position` with the elbow
+    at swivel angle `swivel`: the k elbow signs (static) times two shoulder branches."""
     r = jnp.linalg.norm(position)
     axis = position / jnp.maximum(r, jnp.finfo(float).tiny)
     a, b = swivel_basis(axis)
@@ -152,12 +158,14 @@ def _hoap2_solutions(l1: Array, l2: Array, position: Array, swivel: Array) -> Ar
         q3 = jnp.arctan2(-local_y * vz, local_z * vz)
         return jnp.stack([q1, q2, q3, q4])
 
-    signs = jnp.array([1.0, -1.0, 1.0, -1.0])
-    elbows = jnp.array([-1.0, -1.0, 1.0, 1.0]) * elbow
+    signs = jnp.array([1.0, -1.0] * len(elbow_signs))
+    elbows = jnp.repeat(jnp.array(elbow_signs, dtype=float), 2) * elbow
     return jax.vmap(solution)(signs, elbows)
 
 
-def hoap2_inverse_kinematics(chain: Chain, position, swivel) -> tuple[Array, Array]:
+def hoap2_inverse_kinematics(
+    chain: Chain, position, swivel, elbow_signs: tuple[int, ...] = ELBOW_SIGNS
+) -> tuple[Array, Array]:
     """Geometric inverse kinematics of the 4-DOF arm over its swivel angle.
 
     Hersch-Billard section 3.4 samples the target manifold Theta_T = {q : K(q) =
@@ -175,8 +183,11 @@ def hoap2_inverse_kinematics(chain: Chain, position, swivel) -> tuple[Array, Arr
     that circle of solutions).
 
     Parameters: `chain` with hoap2_arm's structure (`hoap2_link_lengths`);
-    `position` (3,) [m] in the shoulder frame; `swivel` (S,) [rad].
-    Returns (solutions (S, 4, 4) [rad], valid (S, 4) bool): valid marks solutions
+    `position` (3,) [m] in the shoulder frame; `swivel` (S,) [rad]; `elbow_signs`
+    (static): the signs of q4 to solve for, both by default (`elbow_signs_within`
+    gives those the joint limits allow).
+    Returns (solutions (S, B, 4) [rad], valid (S, B) bool), B = 2 len(elbow_signs)
+    (per sign in the given order, the two shoulder branches): valid marks solutions
     within the joint limits of a reachable position, |l1 - l2| < r < l1 + l2
     (outside it, or on its singular boundary, every solution is invalid and
     the solutions are meaningless). Pure JAX past the validation (jit, vmap).
@@ -190,10 +201,23 @@ def hoap2_inverse_kinematics(chain: Chain, position, swivel) -> tuple[Array, Arr
     check_shape("swivel", swivel, (None,))
     check_finite("position", position)
     check_finite("swivel", swivel)
-    solutions = jax.vmap(lambda phi: _hoap2_solutions(l1, l2, position, phi))(swivel)
+    if not (elbow_signs and set(elbow_signs) <= set(ELBOW_SIGNS)):
+        raise ValueError(f"elbow_signs must be a non-empty subset of {ELBOW_SIGNS}")
+    solutions = jax.vmap(lambda phi: _hoap2_solutions(l1, l2, position, phi, elbow_signs))(swivel)
     r = jnp.linalg.norm(position)
     reachable = (r > jnp.abs(l1 - l2)) & (r < l1 + l2)
     return solutions, reachable & within_limits(chain, solutions)
+
+
+def elbow_signs_within(chain: Chain) -> tuple[int, ...]:
+    """The signs of q4 (EB) that the chain's EB limits allow: -1 where its lower limit is
+    below 0, +1 where its upper is above (an elbow range on one side of 0, as
+    hoap2_arm's [-115, 0] deg, leaves one branch; q4 = 0 belongs to both, so dropping
+    the other loses no valid solution). Concrete limits (not under jit)."""
+    hoap2_link_lengths(chain)
+    lower, upper = float(chain.lower[3]), float(chain.upper[3])
+    allowed = {-1: lower < 0, 1: upper > 0}
+    return tuple(sign for sign in ELBOW_SIGNS if allowed[sign]) or ELBOW_SIGNS
 
 
 def within_limits(chain: Chain, q: Array) -> Array:

@@ -33,6 +33,7 @@ from ..._linalg import right_inverse_apply
 from ..._validate import check_finite, check_positive, check_shape
 from ...plants.chain import Chain
 from ...plants.inverse_kinematics import (
+    elbow_signs_within,
     hoap2_inverse_kinematics,
     hoap2_link_lengths,
     numerical_inverse_kinematics,
@@ -57,12 +58,15 @@ class TargetManifold(eqx.Module):
     tol: float
     analytic: bool = eqx.field(static=True)
     steps: int = eqx.field(static=True)
+    elbow_signs: tuple[int, ...] = eqx.field(static=True, default=(-1, 1))
 
     def sample(self, x_target: Array) -> tuple[Array, Array]:
         """Samples (S, nq) of Theta_T for x_target (ny,) [m] and valid (S,) bool: on
         the manifold (to `tol`) and within the joint limits."""
         if self.analytic:
-            solutions, valid = hoap2_inverse_kinematics(self.chain, x_target, self.parameters)
+            solutions, valid = hoap2_inverse_kinematics(
+                self.chain, x_target, self.parameters, self.elbow_signs
+            )
             return solutions.reshape(-1, self.chain.nq), valid.reshape(-1)
         solutions, residuals = numerical_inverse_kinematics(
             self.chain, x_target, self.parameters, steps=self.steps
@@ -73,8 +77,10 @@ class TargetManifold(eqx.Module):
 def analytic_manifold(chain: Chain, swivel_step: float = SWIVEL_STEP) -> TargetManifold:
     """Theta_T of the 4-DOF arm sampled at swivel angles 0, step, ..., < 2 pi [rad].
 
-    Each swivel angle gives four configurations (`hoap2_inverse_kinematics`), so
-    the default step pi / 100 (the authors') gives 800 candidates. Raises
+    Each swivel angle gives four configurations (`hoap2_inverse_kinematics`), two per
+    elbow sign; only the elbow signs the EB limits allow are solved
+    (`elbow_signs_within`: one for hoap2_arm), so the default step pi / 100 (the
+    authors') gives 400 candidates there (800 for an elbow that bends both ways). Raises
     TypeError/ValueError for a chain without hoap2_arm's structure or a step
     outside (0, 2 pi].
     """
@@ -82,7 +88,9 @@ def analytic_manifold(chain: Chain, swivel_step: float = SWIVEL_STEP) -> TargetM
     if not (np.ndim(swivel_step) == 0 and 0 < float(swivel_step) <= 2 * np.pi):
         raise ValueError(f"swivel_step must be in (0, 2 pi] rad, got {swivel_step!r}")
     swivel = jnp.arange(int(np.ceil(2 * np.pi / swivel_step - 1e-9))) * swivel_step
-    return TargetManifold(chain, swivel, 0.0, analytic=True, steps=0)
+    return TargetManifold(
+        chain, swivel, 0.0, analytic=True, steps=0, elbow_signs=elbow_signs_within(chain)
+    )
 
 
 def numerical_manifold(
