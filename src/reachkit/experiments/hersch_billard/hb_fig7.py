@@ -124,7 +124,7 @@ class HBFig7(Experiment):
         return {
             "problems": by_size(size, quick=48, default=256, full=self.full_problems),
             "chunk": by_size(size, quick=16, default=256, full=self.full_chunk),
-            "batch": by_size(size, quick=MIN_BATCH, default=128, full=CHUNK),
+            "batch": by_size(size, quick=MIN_BATCH, default=64, full=CHUNK),
             "gammas": by_size(size, quick=(0.0,) + coarse, default=self.gammas, full=self.gammas),
             "other_gammas": by_size(
                 size, quick=(self.decay_gamma,), default=coarse, full=self.gammas
