@@ -12,6 +12,7 @@ import pytest
 
 from reachkit.analysis.convergence import (
     MIN_BATCH,
+    ROUND_OFF,
     convergence_sweep,
     decay_rate,
     initial_states,
@@ -104,7 +105,12 @@ def test_results_do_not_depend_on_threads_or_batch_mates(sweep):
         np.testing.assert_array_equal(getattr(one, name), getattr(two, name))
     np.testing.assert_array_equal(one.reached[:MIN_BATCH], sweep.reached)
     np.testing.assert_array_equal(one.steps[:MIN_BATCH], sweep.steps)
-    np.testing.assert_allclose(one.theta[:MIN_BATCH], sweep.theta, rtol=0, atol=1e-12)
+    # Rounding that depends on a row's place differs by at most ROUND_OFF eps |theta| a
+    # step (a step's few dozen operations, |theta| <= pi); the closed loop contracts
+    # (every trajectory here reaches a target or a stable attractor), so the
+    # differences add up at most linearly over the STEPS steps.
+    bound = STEPS * ROUND_OFF * np.finfo(float).eps * np.pi
+    np.testing.assert_allclose(one.theta[:MIN_BATCH], sweep.theta, rtol=0, atol=bound)
     assert one.reached[MIN_BATCH:].any() and 0 < one.steps[MIN_BATCH:].min()
 
 

@@ -290,7 +290,9 @@ def test_a_target_reachable_only_in_the_margin_is_reached_without_re_sampling():
     used = _RETARGET(controller, states)
     drift = np.linalg.norm(np.asarray(_FK_BATCH(used.theta_target)) - x_target, axis=-1)
     assert np.all(drift <= controller.drift_tol), drift.max()
-    assert final_error(controller, states, x_target) < 1e-9
+    # As in test_reaches_from_random_starts_end_on_target_to_round_off: 0.959^STEPS of
+    # the initial distance, and fk's round-off amplified by the loop.
+    assert final_error(controller, states, x_target) < 1e-12
 
 
 # ------------------------------------------------------------ eq. (28) and the stops
