@@ -80,6 +80,10 @@ def properties(chain, q, qd, tau, force):
             jnp.concatenate([zero, force_qdd]),
         ),
         "output vs fk": (chain.output(x), chain.fk(q)[jnp.asarray(chain.task_axes)]),
+        "output_and_jacobian vs fk, jacfwd": (
+            jnp.column_stack(chain.output_and_jacobian(q)),
+            jnp.column_stack([chain.output(x), jax.jacfwd(lambda q_: chain.output(q_))(q)]),
+        ),
     }
     return pairs, jnp.linalg.eigvalsh(m)
 

@@ -246,69 +246,79 @@ def _select(rows, new, old):
     )
 
 
-def _apply_some(fn, states, need, capacity: int):
-    """`fn(state, state.x_target)` -> (state, flag) for up to `capacity` of the batch's
-    rows flagged by `need` (the first ones); returns (states, served, flags) with served
-    (batch,) bool the rows it was applied to and flags (batch,) their flag (False
-    elsewhere)."""
+def _apply_some(fn, rows, need, capacity: int):
+    """`fn(row)` -> (row, flag) for up to `capacity` of the batch's rows (a pytree whose
+    leaves lead with the batch) flagged by `need` (the first ones); returns (rows,
+    served, flags) with served (batch,) bool the rows it was applied to and flags
+    (batch,) their flag (False elsewhere)."""
     n = need.shape[0]
     index = jnp.nonzero(need, size=capacity, fill_value=n)[0]
-    rows = jax.tree.map(lambda leaf: leaf[jnp.minimum(index, n - 1)], states)
-    new, flag = jax.vmap(fn)(rows, rows.x_target)
-    states = jax.tree.map(lambda leaf, row: leaf.at[index].set(row, mode="drop"), states, new)
+    some = jax.tree.map(lambda leaf: leaf[jnp.minimum(index, n - 1)], rows)
+    new, flag = jax.vmap(fn)(some)
+    rows = jax.tree.map(lambda leaf, row: leaf.at[index].set(row, mode="drop"), rows, new)
     served = jnp.zeros(n, bool).at[index].set(True, mode="drop")
-    return states, served, jnp.zeros(n, bool).at[index].set(flag, mode="drop")
+    return rows, served, jnp.zeros(n, bool).at[index].set(flag, mode="drop")
 
 
-def _apply_where_needed(fn, states, need, capacities):
+def _apply_where_needed(fn, rows, need, capacities):
     """`_apply_some` with the smallest of `capacities` that holds every flagged row (the
     largest when none does), chosen at run time by `lax.switch`."""
     n = need.shape[0]
-    branches = [lambda s: (s, jnp.zeros(n, bool), jnp.zeros(n, bool))] + [
-        lambda s, c=c: _apply_some(fn, s, need, c) for c in capacities
+    branches = [lambda r: (r, jnp.zeros(n, bool), jnp.zeros(n, bool))] + [
+        lambda r, c=c: _apply_some(fn, r, need, c) for c in capacities
     ]
     which = jnp.searchsorted(jnp.asarray((0,) + capacities), jnp.sum(need))
-    return lax.switch(jnp.minimum(which, len(capacities)), branches, states)
+    return lax.switch(jnp.minimum(which, len(capacities)), branches, rows)
 
 
 @eqx.filter_jit
 def _block(controller, states, tol, max_steps, block: int):
     """`block` guarded steps (`MultiReferential.step`: `retarget`, then `advance`) of a
     batch of states. A trajectory stops at the first state within tol (done) or at
-    max_steps. Returns (states, done, |K(theta) - x_T| [m] of the states)."""
+    max_steps. Returns (states, done, |K(theta) - x_T| [m] of the states).
+
+    Each step computes (K, J) at theta and at theta_T once (`Chain.output_and_jacobian`)
+    for its tests (error, drift) and for `advance`; `project` and `resample` recompute
+    them on the rows they move."""
     n = states.steps.shape[0]
     projections, samplings = _capacities(n), _capacities(max(n // 4, 1))
+    kinematics = jax.vmap(controller.chain.output_and_jacobian)
 
     def error(state):
         return jnp.linalg.norm(controller.output(state.theta) - state.x_target)
 
-    def drifted(state):
-        return controller.drift(state, state.x_target) > controller.drift_tol
+    def with_kinematics(state):
+        # (state, its (K, J) at theta_T) and whether theta_T is off the manifold.
+        target = controller.chain.output_and_jacobian(state.theta_target)
+        drift = jnp.linalg.norm(target[0] - state.x_target)
+        return (state, target), drift > controller.drift_tol
 
-    def project(state, x_target):
-        state = controller.project(state, x_target)
-        return state, drifted(state)
+    def project(row):
+        return with_kinematics(controller.project(row[0], row[0].x_target))
 
-    def resample(state, x_target):
-        return controller.resample(state, x_target), jnp.ones((), bool)
-
-    def advance(state):
-        return controller.advance(state, state.x_target, jnp.zeros_like(state.x_target))
+    def resample(row):
+        return with_kinematics(controller.resample(row[0], row[0].x_target))[0], jnp.ones((), bool)
 
     def one(carry, _):
         states, done = carry
         running = ~done & (states.steps < max_steps)
         fresh = eqx.tree_at(lambda s: s.reinitialized, states, jnp.zeros(n, bool))
-        off = running & jax.vmap(drifted)(states)
+        own = kinematics(states.theta)
+        target = kinematics(states.theta_target)
+        drift = jnp.linalg.norm(target[0] - states.x_target, axis=-1)
+        off = running & (drift > controller.drift_tol)
         # Every flagged row is projected (the top capacity is the batch); `need` marks
         # those still off the manifold (the others were within drift_tol already).
-        projected, _, need = _apply_where_needed(project, fresh, off, projections)
-        retargeted, served, _ = _apply_where_needed(resample, projected, need, samplings)
-        # The error of retargeted's theta (the states' own: retarget moves theta_T
-        # only) is the one `advance` computes: XLA computes K(theta) once.
-        done = done | (jax.vmap(error)(retargeted) < tol)
+        projected, _, need = _apply_where_needed(project, (fresh, target), off, projections)
+        (retargeted, target), served, _ = _apply_where_needed(resample, projected, need, samplings)
+        # retarget moves theta_T only: the error is the one of the states' theta.
+        done = done | (jnp.linalg.norm(own[0] - states.x_target, axis=-1) < tol)
         move = ~done & running & (served | ~need)  # the others wait for a re-sampling slot
-        new = jax.vmap(advance)(retargeted)
+        new = jax.vmap(
+            lambda state, own, target: controller.advance(
+                state, state.x_target, jnp.zeros_like(state.x_target), own, target
+            )
+        )(retargeted, own, target)
         return (_select(move, new, states), done), None
 
     states, done = lax.scan(one, (states, jnp.zeros(n, bool)), None, length=block)[0]
@@ -420,8 +430,9 @@ def _stream(controller, states, tol, max_steps, block, chunk) -> ConvergenceResu
     drifted) then `advance`. Under vmap, `retarget`'s `lax.cond` runs both branches, so
     vmapping `step` would sample the target manifold for every trajectory at every step
     (hundreds of inverse kinematics, by far the dearest part of a step). A block
-    instead tests the drift of every trajectory (one forward kinematics), calls
-    `project` on the rows that drifted and `resample` on those still drifted, each on
+    instead tests the drift of every trajectory (with the K(theta_T) that its `advance`
+    uses), calls `project` on the rows that drifted and `resample` on those still
+    drifted, each on
     a gathered subset of the batch (the smallest capacity of `_capacities` that holds
     them, chosen by a batch-level `lax.switch`; re-sampling at most a quarter of the
     batch per step: rows beyond it wait a step, without advancing). Each trajectory

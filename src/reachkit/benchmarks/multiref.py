@@ -36,9 +36,9 @@ LENGTH_UNIT), at gamma = GAMMA (its Fig. 9 gamma).
   fk + Jacobian, eq. (28)'s weights, the coherence solve (eq. 14, unrolled
   Cholesky), the box-constrained eq. (27) update, and the two re-initializations
   the sweep pays per row that needs them: `project` (Gauss-Newton back onto the
-  manifold) and `resample` (the 800-candidate analytic inverse kinematics of the
-  manifold and the closest sample). Parts timed alone do not add up to the fused
-  step.
+  manifold) and `resample` (the analytic inverse kinematics of the manifold's
+  `TargetManifold.candidates` samples and the closest one). Parts timed alone do
+  not add up to the fused step.
 
 float32 is left out: `Vite.desired_velocity` casts its inputs to float64, so a
 float32 state is promoted back inside `advance`; a float32 sweep needs that cast
@@ -538,7 +538,7 @@ def profile_rows(ctrl: MultiReferential, batch: int, rounds: int = 3) -> dict[st
     w_theta_inv, w_x_inv = jax.vmap(lambda q: ctrl.weights(q, ctrl.gamma))(theta)
     parts = {
         "advance (eqs. 19-27)": (ctrl.advance, states, x_targets, zeros),
-        "fk + Jacobian": (lambda q: (ctrl.output(q), chain.output_jacobian(q)), theta),
+        "fk + Jacobian": (chain.output_and_jacobian, theta),
         "eq. 28 weights": (lambda q: ctrl.weights(q, ctrl.gamma), theta),
         "eq. 14 coherence (unrolled 3x3 Cholesky)": (
             coherence,
@@ -556,7 +556,7 @@ def profile_rows(ctrl: MultiReferential, batch: int, rounds: int = 3) -> dict[st
             zeros,
         ),
         "project (Gauss-Newton onto the manifold), per row": (ctrl.project, states, x_targets),
-        "resample (800-candidate manifold sampling), per row": (
+        f"resample ({ctrl.manifold.candidates}-candidate manifold sampling), per row": (
             ctrl.resample,
             states,
             x_targets,

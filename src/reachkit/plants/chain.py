@@ -442,13 +442,25 @@ class Chain(AbstractMechanicalPlant):
         a = jnp.einsum("nij,nj->ni", rotations, self.axes)
         return jnp.concatenate([rev * a, rev * jnp.cross(positions, a) + (1.0 - rev) * a], -1)
 
-    def jacobian6(self, q: Array) -> Array:
-        """6-D end-effector Jacobian [linear; angular], world-aligned axes, shape (6, n)."""
+    def _tip_and_columns(self, q: Array) -> tuple[Array, Array, Array]:
+        """The tip position (3,) and the Jacobian's linear and angular columns (n, 3)."""
         rotations, positions = self.link_poses(q)
         s = self._motion_subspaces(rotations, positions)
         tip = self._tip_from_last(rotations, positions)[1]
-        linear = s[:, 3:] + jnp.cross(s[:, :3], tip)
-        return jnp.concatenate([linear, s[:, :3]], -1).T
+        return tip, s[:, 3:] + jnp.cross(s[:, :3], tip), s[:, :3]
+
+    def jacobian6(self, q: Array) -> Array:
+        """6-D end-effector Jacobian [linear; angular], world-aligned axes, shape (6, n)."""
+        _, linear, angular = self._tip_and_columns(q)
+        return jnp.concatenate([linear, angular], -1).T
+
+    def output_and_jacobian(self, q: Array) -> tuple[Array, Array]:
+        """The task output y = fk(q)[task_axes] (ny,) [m] and `output_jacobian` (ny, n)
+        from one pass over the joints (where both are needed, as in a controller's
+        step: `fk` and `output_jacobian` each make their own)."""
+        tip, linear, _ = self._tip_and_columns(q)
+        axes = jnp.asarray(self.task_axes)
+        return tip[axes], linear.T[axes]
 
     def jacobian(self, q: Array) -> Array:
         """Positional end-effector Jacobian d fk / dq, shape (3, n)."""

@@ -82,6 +82,8 @@ def test_initial_target_is_the_closest_valid_sample_on_the_manifold():
     target, theta = ARM.fk(inside([0.6, 0.4, 0.7, 0.3])), inside([0.2, 0.5, 0.4, 0.8])
     theta_target, found = initial(target, theta)
     samples, valid = (np.asarray(a) for a in MANIFOLD.sample(target))
+    # 200 swivel angles, two solutions each, hoap2_arm's one elbow sign.
+    assert samples.shape == (MANIFOLD.candidates, 4) == (400, 4)
     assert bool(found)
     assert np.linalg.norm(np.asarray(ARM.fk(theta_target) - target)) < 1e-14
     assert np.all((np.asarray(theta_target) >= LOWER) & (np.asarray(theta_target) <= UPPER))
@@ -222,6 +224,7 @@ def test_numerical_manifold_on_a_7_dof_chain(panda):
     theta = (panda.lower + panda.upper) / 2
     theta_target, found = initial_target(manifold, target, theta)
     samples, valid = manifold.sample(target)
+    assert samples.shape == (manifold.candidates, 7) == (8, 7)
     assert bool(found)
     assert float(jnp.linalg.norm(panda.fk(theta_target) - target)) <= manifold.tol
     distance = float(jnp.linalg.norm(theta_target - theta))

@@ -107,7 +107,10 @@ def coherence(
 
 def _eq14(J, theta_dot_d, x_dot_d, w_theta_inv, w_x_inv) -> Array:
     """Eq. (14): the m x m solve with J_m^#."""
-    gram = jm_sharp(J, w_theta_inv, w_x_inv)
+    # W_theta^-1 enters only through J W_theta^-1 (an input of two products): XLA then
+    # computes eq. (28)'s cosines once instead of once per fused consumer.
+    scaled = J * w_theta_inv
+    gram = jnp.diag(w_x_inv) + scaled @ J.T  # J_m^# (eq. 31, `jm_sharp`)
     if is_concrete(gram) and not np.all(np.linalg.eigvalsh(np.asarray(gram)) > 0):
         raise ValueError(
             "eq. 14 needs J_m^# = W_x^-1 + J W_theta^-1 J^T positive definite (w_x_inv > 0, "
@@ -115,7 +118,7 @@ def _eq14(J, theta_dot_d, x_dot_d, w_theta_inv, w_x_inv) -> Array:
             f"{np.linalg.eigvalsh(np.asarray(gram)).tolist()}"
         )
     multiplier = spd_solve(gram, x_dot_d - J @ theta_dot_d)
-    return theta_dot_d + w_theta_inv * (J.T @ multiplier)
+    return theta_dot_d + scaled.T @ multiplier
 
 
 def _eq13(J, theta_dot_d, x_dot_d, w_theta_inv, w_x_inv) -> Array:

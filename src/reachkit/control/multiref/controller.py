@@ -282,18 +282,27 @@ class MultiReferential(KinematicController):
             state,
         )
 
-    def advance(self, state: MultirefState, x_target: Array, xd_target: Array) -> MultirefState:
+    def advance(
+        self,
+        state: MultirefState,
+        x_target: Array,
+        xd_target: Array,
+        kinematics: tuple[Array, Array] | None = None,
+        target_kinematics: tuple[Array, Array] | None = None,
+    ) -> MultirefState:
         """One step of eqs. (19)-(27) toward x_target (m,) [m] moving at xd_target (m,)
         [m/step], without re-sampling theta_T: eq. (27) kept inside the joint box
         (`box_constrained_target_update`: eq. (27) itself while its step stays inside).
 
         theta_T after the step lies on the manifold of x_target + tau xd_target to
         first order (eq. 16); its drift is checked by the next `retarget`.
+        kinematics, target_kinematics: (K, J) ((m,) [m], (m, n)) at state.theta and at
+        state.theta_target (`Chain.output_and_jacobian`) where the caller has them (a
+        sweep computes them for its own tests), computed here otherwise.
         """
         tau = self.vite.tau
         theta, chain = state.theta, self.chain
-        x = self.output(theta)
-        jacobian = chain.output_jacobian(theta)
+        x, jacobian = chain.output_and_jacobian(theta) if kinematics is None else kinematics
         theta_dot_d = self.vite.desired_velocity(theta, state.theta_dot, state.theta_target)
         x_dot_d = self.vite.desired_velocity(x, state.x_dot, x_target)
         w_theta_inv, w_x_inv = self.weights(theta, state.gamma)
@@ -309,6 +318,7 @@ class MultiReferential(KinematicController):
             xd_target,
             tau,
             self.box_around(state.theta_target),
+            target_kinematics,
         )
         return MultirefState(
             theta_next,

@@ -60,6 +60,13 @@ class TargetManifold(eqx.Module):
     steps: int = eqx.field(static=True)
     elbow_signs: tuple[int, ...] = eqx.field(static=True, default=(-1, 1))
 
+    @property
+    def candidates(self) -> int:
+        """S, the samples of Theta_T that `sample` returns per target."""
+        if self.analytic:
+            return 2 * len(self.elbow_signs) * int(self.parameters.shape[0])
+        return int(self.parameters.shape[0])
+
     def sample(self, x_target: Array) -> tuple[Array, Array]:
         """Samples (S, nq) of Theta_T for x_target (ny,) [m] and valid (S,) bool: on
         the manifold (to `tol`) and within the joint limits."""
@@ -359,18 +366,20 @@ def box_constrained_step(jacobian, offset, correction, lower_step, upper_step, p
 
 
 def box_constrained_target_update(
-    chain: Chain, theta_target, theta, x_target, xd_target, tau, box=None
+    chain: Chain, theta_target, theta, x_target, xd_target, tau, box=None, kinematics=None
 ):
     """Eq. (27) kept inside the joint box: theta_T + d, d the step closest to theta -
     theta_T with J_T d = tau xd_T + x_T - K(theta_T) (eq. 16) and theta_T + d in
     [lower, upper] (`box_constrained_step`). Equal to eq. (27) when its step stays in
     the box; otherwise the box-constrained minimizer of eq. (15), where clipping eq.
     (27)'s step would leave theta_T off the manifold. Arguments as `target_velocity`;
-    box: (lower, upper) (nq,) each [rad], the chain's joint box by default. Pure JAX
-    (no validation: the controller's inner loop)."""
+    box: (lower, upper) (nq,) each [rad], the chain's joint box by default;
+    kinematics: (K(theta_T) (ny,) [m], J(theta_T) (ny, nq)) where the caller has them
+    (`Chain.output_and_jacobian`), computed here otherwise. Pure JAX (no validation:
+    the controller's inner loop)."""
     lower, upper = (chain.lower, chain.upper) if box is None else box
-    jac = chain.output_jacobian(theta_target)
-    correction = tau * xd_target + x_target - _output(chain, theta_target)
+    output, jac = chain.output_and_jacobian(theta_target) if kinematics is None else kinematics
+    correction = tau * xd_target + x_target - output
     step = box_constrained_step(
         jac,
         theta_target - theta,
@@ -397,10 +406,11 @@ def project_to_manifold(
     lower, upper = (chain.lower, chain.upper) if box is None else box
 
     def one(_, q):
+        output, jac = chain.output_and_jacobian(q)
         step = box_constrained_step(
-            chain.output_jacobian(q),
+            jac,
             jnp.zeros_like(q),
-            x_target - _output(chain, q),
+            x_target - output,
             lower - q,
             upper - q,
         )
