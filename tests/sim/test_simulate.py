@@ -11,7 +11,15 @@ from scipy.linalg import expm
 import reachkit  # noqa: F401  (enables float64)
 from reachkit.control import ConstantControl, JointPD
 from reachkit.plants import KinematicPlant, LinearPlant, get
-from reachkit.sim import ForcePulse, Trajectory, rk4_step, simulate, simulate_batch, stack_tasks
+from reachkit.sim import (
+    ForcePulse,
+    Trajectory,
+    plant_step,
+    rk4_step,
+    simulate,
+    simulate_batch,
+    stack_tasks,
+)
 from reachkit.task import Task
 
 
@@ -295,6 +303,22 @@ def test_rk4_step_is_the_same_whether_dt_is_traced_or_not():
         static = jax.jit(lambda x, dt=dt: rk4_step(f, x, 0.3, dt))(x)
         traced = jax.jit(lambda x, dt: rk4_step(f, x, 0.3, dt))(x, jnp.asarray(dt))
         np.testing.assert_array_equal(static, traced)
+
+
+@pytest.mark.parametrize("integrator", ["euler", "semi_implicit", "rk4"])
+def test_plant_step_is_the_step_simulate_takes(integrator):
+    """Open loop, noise-free and unbounded, each step of `simulate` is `plant_step`."""
+    u = jnp.array([0.7])
+    trajectory = simulate(
+        OSCILLATOR, constant(u), X0, ignored(OSCILLATOR), DT, 3, integrator=integrator
+    )
+    step = jax.jit(lambda x: plant_step(OSCILLATOR, x, u, DT, integrator))
+    x = jnp.asarray(X0)
+    for k in range(3):
+        x = step(x)
+        np.testing.assert_array_equal(x, trajectory.states[k + 1])
+    with pytest.raises(ValueError, match="integrator must be one of"):
+        plant_step(OSCILLATOR, x, u, DT, "midpoint")
 
 
 # ---------------------------------------------------------------- control bounds

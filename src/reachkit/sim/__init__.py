@@ -8,6 +8,7 @@ from .reference import reference_solution as reference_solution
 from .simulate import INTEGRATORS as INTEGRATORS
 from .simulate import ForcePulse as ForcePulse
 from .simulate import Trajectory as Trajectory
+from .simulate import plant_step as plant_step
 from .simulate import rk4_step as rk4_step
 from .simulate import simulate as simulate
 from .simulate import simulate_batch as simulate_batch

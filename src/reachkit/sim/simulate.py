@@ -76,6 +76,20 @@ def _integrate(
     return rk4_step(f, x, t, dt)
 
 
+def plant_step(
+    plant: AbstractPlant, x: Array, u: Array, dt: float | Array, integrator: str = "rk4"
+) -> Array:
+    """The state after one step of dt [s] of x' = plant.dynamics(x, u) from x (nx,), the
+    control u (nu,) held over the step: the discretization `simulate` applies at every
+    step (without its noise, clipping and force pulses), for solvers that need the
+    discrete dynamics x_{k+1} = F(x_k, u_k) (iLQG). integrator as in `simulate`
+    (static). Pure: jit, vmap and differentiate. Raises ValueError for an unknown
+    integrator."""
+    if integrator not in INTEGRATORS:
+        raise ValueError(f"integrator must be one of {INTEGRATORS}, got {integrator!r}")
+    return _integrate(integrator, plant, lambda x, t: plant.dynamics(x, u), u, x, 0.0, dt)
+
+
 def rk4_step(f: Callable, x: Array, t: Array, dt) -> Array:
     """One classical Runge-Kutta step of x' = f(x, t) from (x, t) over dt."""
     k1 = f(x, t)
