@@ -33,7 +33,7 @@ from .chunks import chunk_path as chunk_path
 from .chunks import run_chunks as run_chunks
 
 #: The sub-packages that hold experiments, one per seed (and the demonstrations).
-SEED_PACKAGES = ("demo", "nori_frezza", "hersch_billard")
+SEED_PACKAGES = ("demo", "nori_frezza", "hersch_billard", "todorov_li_pan")
 
 
 def ordered_ids() -> list[str]:
