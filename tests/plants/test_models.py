@@ -204,3 +204,74 @@ def test_telescopic_arm_is_its_skeleton_driven_through_the_moment_arms():
         qdd = skeleton.forward_dynamics(jnp.asarray(q), jnp.asarray(qd), jnp.asarray(tau))
         np.testing.assert_allclose(arm.dynamics(jnp.asarray(x), jnp.zeros(3))[2:4], qdd, atol=1e-12)
         assert np.allclose(skeleton.output(jnp.concatenate([q, qd])), q[0] + q[1])
+
+
+# --------------------------------------------------- pointer arm (Todorov-Li-Pan 2.2)
+POINTER = plants.get("pointer_arm")
+FAMILY3 = plants.planar_family(3)
+
+
+@jax.jit
+def pointer_terms(q):
+    """Both tips, the task output and the mass matrices of the pointer arm and its arm."""
+    x = jnp.concatenate([q, jnp.zeros(3)])
+    return (
+        plants.pointer_tips(POINTER, q),
+        POINTER.output(x),
+        FAMILY3.fk(q)[:2],
+        POINTER.mass_matrix(q),
+        FAMILY3.mass_matrix(q),
+    )
+
+
+@settings(max_examples=20, deadline=None)
+@given(q=st.tuples(angles, angles, angles))
+def test_pointer_tips_match_the_closed_form(q):
+    """Hand h = (1/3) sum_i (cos phi_i, sin phi_i), phi_i = q1 + .. + qi; the pointer
+    across the hand: TIP 1,2 = h +- 0.125 m (cos(phi_3 + pi/2), sin(phi_3 + pi/2))."""
+    q = np.array(q)
+    phi = np.cumsum(q)
+    hand = np.array([np.cos(phi).sum(), np.sin(phi).sum()]) / 3
+    across = np.array([np.cos(phi[-1] + np.pi / 2), np.sin(phi[-1] + np.pi / 2)])
+    tips, output, family_hand, mass, family_mass = pointer_terms(q)
+    np.testing.assert_allclose(tips, [hand + 0.125 * across, hand - 0.125 * across], atol=1e-12)
+    np.testing.assert_allclose(output, tips[0], atol=1e-15)  # the task output is TIP 1
+    np.testing.assert_allclose(tips.mean(axis=0), family_hand, atol=1e-12)  # centred at the hand
+    np.testing.assert_allclose(mass, family_mass, rtol=1e-12)  # a massless pointer
+
+
+def test_pointer_along_the_last_link_extends_the_straight_arm():
+    arm = plants.pointer_arm(angle=0.0)
+    np.testing.assert_allclose(plants.pointer_tips(arm, jnp.zeros(3)), [[1.125, 0], [0.875, 0]])
+
+
+def test_pointer_targets_are_reached_by_tip_1():
+    """Each target has a well-conditioned IK solution: TIP 1 on it to 1e-9 m."""
+    from reachkit.analysis import jacobian_condition
+    from reachkit.plants.inverse_kinematics import numerical_inverse_kinematics
+    from reachkit.plants.models import POINTER_TARGETS
+
+    spread = np.linalg.norm(POINTER_TARGETS[:, None] - POINTER_TARGETS[None], axis=-1)
+    np.testing.assert_allclose(spread[~np.eye(3, dtype=bool)], 0.25 * np.sqrt(3), rtol=1e-12)
+    seeds = jnp.array([[-0.5, 1.2, 1.2]])
+
+    @jax.jit
+    @jax.vmap
+    def solve(target):
+        solutions, residuals = numerical_inverse_kinematics(POINTER, target, seeds)
+        tips = plants.pointer_tips(POINTER, solutions[0])
+        return residuals[0], tips[0], jacobian_condition(POINTER.output_jacobian(solutions[0]))
+
+    residuals, tip1, condition = solve(jnp.asarray(POINTER_TARGETS))
+    assert np.all(residuals < 1e-9), residuals
+    np.testing.assert_allclose(tip1, POINTER_TARGETS, atol=1e-9)
+    assert np.all(condition < 20), condition
+
+
+def test_pointer_tips_refuse_other_chains():
+    with pytest.raises(ValueError, match="built by pointer_arm"):
+        plants.pointer_tips(FAMILY3, jnp.zeros(3))
+    with pytest.raises(TypeError, match="Chain"):
+        plants.pointer_tips(plants.get("double_integrator"), jnp.zeros(3))
+    with pytest.raises(ValueError, match="finite"):
+        plants.pointer_arm(angle=np.nan)

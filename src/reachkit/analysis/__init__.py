@@ -5,6 +5,8 @@ The measures of a sampled force field (`fields`: direction change, angle to the
 convergence point, its Jacobian there) work on NumPy arrays. The convergence
 analysis of the multi-referential controller (`convergence`: batched reaches, failure
 classification, eq. (36) residuals) returns NumPy arrays.
+The structured-variability analyses (`variability`: uncontrolled manifold, Fig. 3
+path-resampled positional variance) work on batches of trials.
 """
 
 from .convergence import ConvergenceResult as ConvergenceResult
@@ -27,3 +29,10 @@ from .trajectory import path_length as path_length
 from .trajectory import straightness as straightness
 from .trajectory import tangential_velocity as tangential_velocity
 from .trajectory import velocity_profile as velocity_profile
+from .variability import PathVariance as PathVariance
+from .variability import UCMVariance as UCMVariance
+from .variability import arc_length_times as arc_length_times
+from .variability import path_variance as path_variance
+from .variability import resample_path as resample_path
+from .variability import sample_at as sample_at
+from .variability import ucm_variance as ucm_variance

@@ -23,6 +23,8 @@ from .mismatch import scaled_inertia as scaled_inertia
 from .models import hoap2_arm as hoap2_arm
 from .models import nori_frezza_arm as nori_frezza_arm
 from .models import planar_family as planar_family
+from .models import pointer_arm as pointer_arm
+from .models import pointer_tips as pointer_tips
 from .models import telescopic_arm as telescopic_arm
 from .models import telescopic_skeleton as telescopic_skeleton
 from .urdf import load_urdf as load_urdf
@@ -30,6 +32,7 @@ from .urdf import load_urdf as load_urdf
 _MODELS: dict[str, Callable[..., AbstractPlant]] = {
     "nori_frezza_arm": nori_frezza_arm,
     "planar_family": planar_family,
+    "pointer_arm": pointer_arm,
     "hoap2_arm": hoap2_arm,
     "telescopic_arm": telescopic_arm,
     "telescopic_skeleton": telescopic_skeleton,

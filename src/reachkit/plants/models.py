@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import jax.numpy as jnp
 import numpy as np
+from jax import Array
 
 from .chain import Chain, planar_chain
 from .linear import LinearPlant
@@ -89,6 +91,67 @@ def planar_family(n: int) -> Chain:
         inertias=np.tile(inertia, (n, 1, 1)),
         name=f"planar_family({n})",
     )
+
+
+#: The wooden pointer of Todorov-Li-Pan section 2.2 [m].
+POINTER_LENGTH = 0.25
+
+#: Three TIP 1 targets of `pointer_arm` [m], our stand-ins for the seed's targets on
+#: the two legs and the left upper arm: an equilateral triangle of side 0.433 m
+#: (circumradius 0.25 m) centred 0.55 m in front of the shoulder, inside the reach.
+POINTER_TARGETS = 0.55 * np.array([1.0, 0.0]) + 0.25 * np.array(
+    [[np.cos(a), np.sin(a)] for a in np.deg2rad([90.0, 210.0, 330.0])]
+)
+
+
+def pointer_arm(angle: float = np.pi / 2) -> Chain:
+    """`planar_family(3)` holding the 25 cm pointer of Todorov-Li-Pan section 2.2.
+
+    The seed gives no geometry. Ours: a rigid, massless pointer whose centre is at
+    the hand (the end of link 3), lying in the plane at `angle` [rad] from the last
+    link's axis, counter-clockwise; the default pi/2 holds it across the hand, as a
+    fist holds a stick, so that neither tip lies on the forearm. TIP 1 is at
+    hand + 0.125 m (cos angle, sin angle) in the last link's frame, TIP 2 at
+    hand - 0.125 m (...). The end-effector frame is at TIP 1 with its x axis along
+    the pointer (from TIP 2 to TIP 1): the task output y = fk(q)[:2] is TIP 1,
+    the tip that touches the targets. `pointer_tips` gives both tips.
+    """
+    angle = float(angle)
+    if not np.isfinite(angle):
+        raise ValueError(f"angle must be a finite angle in rad, got {angle!r}")
+    arm = planar_family(3)
+    c, s = np.cos(angle), np.sin(angle)
+    rotation = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return Chain(
+        arm.joint_types,
+        arm.axes,
+        arm.placement_rotations,
+        arm.placement_translations,
+        arm.masses,
+        arm.coms,
+        arm.inertias,
+        tip_rotation=rotation,
+        tip_translation=np.asarray(arm.tip_translation) + rotation[:, 0] * POINTER_LENGTH / 2,
+        gravity_vector=arm.gravity_vector,
+        task_axes=arm.task_axes,
+        name="pointer_arm",
+    )
+
+
+def pointer_tips(chain: Chain, q) -> Array:
+    """TIP 1 and TIP 2 of `pointer_arm`'s pointer, ``(2, 2)`` [m], rows (TIP 1, TIP 2).
+
+    TIP 1 is the end effector; TIP 2 lies `POINTER_LENGTH` behind it along the
+    end-effector frame's x axis. Pure JAX in q ``(3,)`` [rad]: it jits, vmaps and
+    differentiates. Raises TypeError/ValueError for a chain not built by `pointer_arm`.
+    """
+    if not isinstance(chain, Chain):
+        raise TypeError(f"chain must be a reachkit Chain, got {type(chain).__name__}")
+    if chain.name != "pointer_arm":
+        raise ValueError(f"pointer_tips needs a chain built by pointer_arm, got {chain.name!r}")
+    rotation, tip1 = chain.tip_pose(q)
+    tip2 = tip1 - POINTER_LENGTH * rotation[:, 0]
+    return jnp.stack([tip1, tip2])[:, :2]
 
 
 HOAP2_LOWER_DEG = np.array([-90.0, -180.0, -90.0, -115.0])

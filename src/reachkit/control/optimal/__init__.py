@@ -1,9 +1,21 @@
 """Optimal control: the controllability Gramian and fixed-final-state LQ problems
-(minimum energy, minimum jerk) and minimum-jerk reference trajectories."""
+(minimum energy, minimum jerk) and minimum-jerk reference trajectories; finite-horizon
+LQR (discrete and continuous time) and LQG with control-multiplicative noise."""
 
 from .lq import FixedFinalStateLQ as FixedFinalStateLQ
 from .lq import MinimumJerk as MinimumJerk
 from .lq import controllability_gramian as controllability_gramian
 from .lq import integrator_chain as integrator_chain
 from .lq import minimum_energy as minimum_energy
+from .lqg import Moments as Moments
+from .lqg import Rollouts as Rollouts
+from .lqg import expected_cost as expected_cost
+from .lqg import moments as moments
+from .lqg import multiplicative_noise as multiplicative_noise
+from .lqg import sample_rollouts as sample_rollouts
+from .lqr import ContinuousLQRSolution as ContinuousLQRSolution
+from .lqr import DiscreteLQ as DiscreteLQ
+from .lqr import LQRSolution as LQRSolution
+from .lqr import continuous_lqr as continuous_lqr
+from .lqr import discrete_lqr as discrete_lqr
 from .minimum_jerk import minimum_jerk as minimum_jerk
