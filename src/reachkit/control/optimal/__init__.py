@@ -2,6 +2,14 @@
 (minimum energy, minimum jerk) and minimum-jerk reference trajectories; finite-horizon
 LQR (discrete and continuous time) and LQG with control-multiplicative noise."""
 
+from .box_qp import BoxQPSolution as BoxQPSolution
+from .box_qp import box_qp as box_qp
+from .ilqg import AbstractCost as AbstractCost
+from .ilqg import ILQGController as ILQGController
+from .ilqg import ILQGOptions as ILQGOptions
+from .ilqg import ILQGSolution as ILQGSolution
+from .ilqg import ReachingCost as ReachingCost
+from .ilqg import ilqg as ilqg
 from .lq import FixedFinalStateLQ as FixedFinalStateLQ
 from .lq import MinimumJerk as MinimumJerk
 from .lq import controllability_gramian as controllability_gramian
