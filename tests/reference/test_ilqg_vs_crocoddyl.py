@@ -101,6 +101,7 @@ def test_native_crocoddyl_models_solve_the_same_problem(bounded):
     assert abs(float(ours.cost) - solver.cost) <= 1e-6 * solver.cost
 
 
+@pytest.mark.slow
 def test_benchmark_runs_and_finds_crocoddyl_cost():
     rows = [bench.row(KNOTS, bounded=True, rounds=1, batched=False)]
     assert rows[0].cost_gap <= 1e-6
