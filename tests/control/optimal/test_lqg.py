@@ -81,7 +81,7 @@ def test_optimal_law_cost_equals_riccati_cost_to_go(setup):
     propagation's expected cost to round-off (two algorithms, one number)."""
     problem, solution, mean0, cov0 = setup
     exact = expected_cost(problem, solution.gains, solution.feedforward, mean0, cov0)
-    riccati = solution.cost_to_go(jnp.asarray(mean0)) + jnp.trace(solution.S[0] @ cov0)
+    riccati = solution.expected_cost_to_go(jnp.asarray(mean0), cov0)
     np.testing.assert_allclose(exact, riccati, rtol=1e-12)
 
 

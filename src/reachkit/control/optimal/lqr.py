@@ -118,6 +118,12 @@ class LQRSolution(eqx.Module):
         """V_k(x) = x' S_k x - 2 s_k' x + c_k: the optimal expected cost from x at step k."""
         return x @ self.S[k] @ x - 2 * self.s[k] @ x + self.c[k]
 
+    def expected_cost_to_go(self, mean: Array, cov: Array, k=0) -> Array:
+        """E[V_k(x)] for x with mean (nx,) and covariance (nx, nx) at step k:
+        V_k(mean) + tr(S_k cov) (V_k quadratic), the optimal expected cost of a random
+        start."""
+        return self.cost_to_go(mean, k) + jnp.trace(self.S[k] @ cov)
+
 
 class DiscreteLQ(eqx.Module):
     """A finite-horizon discrete-time LQ problem with a target and control-multiplicative

@@ -149,9 +149,7 @@ class TLPFig2(Experiment):
                 f"{name}/cov": np.asarray(exact.cov),
                 f"{name}/energy": np.asarray(exact.control_energy),
                 f"{name}/cost": np.asarray(exact.cost),
-                f"{name}/riccati_cost": np.asarray(
-                    solution.cost_to_go(mean0) + np.trace(solution.S[0] @ cov0)
-                ),
+                f"{name}/riccati_cost": np.asarray(solution.expected_cost_to_go(mean0, cov0)),
                 # this law under the other controller's cost: optimality of each
                 f"{name}/cost_of_other_law": np.asarray(
                     moments(
