@@ -103,9 +103,14 @@ def test_native_crocoddyl_models_solve_the_same_problem(bounded):
 
 @pytest.mark.slow
 def test_benchmark_runs_and_finds_crocoddyl_cost():
-    rows = [bench.row(KNOTS, bounded=True, rounds=1, batched=False)]
+    rows = [bench.row(KNOTS, bounded=True, rounds=1)]
     assert rows[0].cost_gap <= 1e-6
     assert rows[0].ilqg_iterations >= 1 and rows[0].crocoddyl_iterations >= 1
+    # every problem of the batch takes at least one iteration, in both solvers
+    assert rows[0].batched_iterations >= bench.BATCH
+    assert rows[0].crocoddyl_batch_iterations >= bench.BATCH
+    assert all(t > 0 for t in (rows[0].batched_time, rows[0].crocoddyl_batch_time))
     console = Console(record=True, width=160)
     bench.report(rows, console)
-    assert "Crocoddyl" in console.export_text()
+    text = console.export_text()
+    assert "Crocoddyl" in text and "ilqg_batch" in text and "nan" not in text.lower()

@@ -26,8 +26,6 @@ with J^T (n x m): the seed prints J, which is not defined for n != m.
 
 from __future__ import annotations
 
-import os
-from concurrent.futures import ThreadPoolExecutor
 from typing import NamedTuple
 
 import equinox as eqx
@@ -36,6 +34,8 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array, lax
 
+from .. import _threads
+from .._threads import available_cores, check_workers
 from .._validate import check_finite, check_positive, check_shape
 from ..control.multiref.controller import MultiReferential, MultirefState
 from ..control.multiref.vite import Vite
@@ -66,10 +66,10 @@ STREAMS = 2
 
 def default_workers() -> int:
     """Threads that run a sweep's streams and chunks: the processors this process may
-    run on, at most STREAMS. XLA's CPU kernels on batches of a few thousand rows keep
-    about one core busy, so one stream per core is what fills the machine."""
-    affinity = getattr(os, "sched_getaffinity", None)
-    return min(max(len(affinity(0)) if affinity else (os.cpu_count() or 1), 1), STREAMS)
+    run on (`available_cores`), at most STREAMS. XLA's CPU kernels on batches of a few
+    thousand rows keep about one core busy, so one stream per core is what fills the
+    machine."""
+    return min(available_cores(), STREAMS)
 
 
 class ConvergenceResult(NamedTuple):
@@ -374,18 +374,7 @@ def thread_map(fn, parts: list, workers: int | None = None) -> list:
     """[fn(part) for part in parts], on `workers` threads (default `default_workers`):
     jitted JAX calls release the GIL, so each thread keeps its own core busy. Raises
     ValueError for workers < 1."""
-    workers = _workers(workers)
-    if workers == 1 or len(parts) == 1:
-        return [fn(part) for part in parts]
-    with ThreadPoolExecutor(min(workers, len(parts))) as pool:
-        return list(pool.map(fn, parts))
-
-
-def _workers(workers: int | None) -> int:
-    workers = default_workers() if workers is None else workers
-    if not (isinstance(workers, int | np.integer) and workers >= 1):
-        raise ValueError(f"workers must be a positive integer, got {workers!r}")
-    return int(workers)
+    return _threads.thread_map(fn, parts, check_workers(workers, default_workers()))
 
 
 def _concatenate(parts: list):

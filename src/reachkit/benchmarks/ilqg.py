@@ -20,10 +20,15 @@ cost is integrated over the knot, hence w = 2 R_WEIGHT / dt); it agrees with the
 Python form to round-off and is the one timed.
 
 Timed (after compilation, alternately in the same process, best of `rounds`): one
-`ilqg` solve (jitted, from zero controls), Crocoddyl's SolverFDDP (unbounded) or
-SolverBoxFDDP (bounded) on the native models from the same zero controls, and `ilqg`
-vmapped over 8 targets (time per target). Goal (reported, not asserted): iLQG at most 1.5x
-Crocoddyl per solve, below it per target when batched.
+`ilqg` solve (jitted, from zero controls) against Crocoddyl's SolverFDDP (unbounded)
+or SolverBoxFDDP (bounded) on the native models from the same zero controls; and the
+BATCH problems of `batch_costs` (targets around the start) per target, solved by
+`ilqg_batch` (the problems one by one on one thread per core), by `ilqg` vmapped
+(lock-step: every lane runs to the slowest one) and by Crocoddyl one after another.
+Crocoddyl runs with its ShootingProblem's default `nthreads` (its calc/calcDiff over
+the knots in parallel; the report prints it), `ilqg_batch` on `available_cores`
+threads. Goal (reported, not asserted): iLQG at most 1.5x Crocoddyl per solve,
+`ilqg_batch` below Crocoddyl per target on the same batch.
 """
 
 from __future__ import annotations
@@ -37,7 +42,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import plants
-from ..control.optimal import ReachingCost, ilqg
+from .._threads import available_cores
+from ..control.optimal import ReachingCost, ilqg, ilqg_batch
 from ..plants import Chain
 from ..sim import plant_step
 
@@ -208,16 +214,33 @@ class Row:
     ilqg_iterations: int
     crocoddyl_time: float  # s per solve
     crocoddyl_iterations: int
-    batched_time: float  # s per target, BATCH targets vmapped
     cost_gap: float  # |J_ilqg - J_crocoddyl| / J_crocoddyl
+    crocoddyl_threads: int  # the ShootingProblem's nthreads
+    # The batch (NaN / 0 where not timed): s per target, and iterations summed over it.
+    batched_time: float = float("nan")  # ilqg_batch
+    batched_iterations: int = 0
+    threads: int = 0  # ilqg_batch's threads
+    vmapped_time: float = float("nan")  # jax.vmap(ilqg), lock-step
+    crocoddyl_batch_time: float = float("nan")  # Crocoddyl, one after another
+    crocoddyl_batch_iterations: int = 0
+
+
+def _best_times(calls: dict, rounds: int) -> dict[str, float]:
+    """Each call's best wall time of `rounds`, the calls alternating."""
+    best = dict.fromkeys(calls, float("inf"))
+    for _ in range(rounds):
+        for name, call in calls.items():
+            start = time.perf_counter()
+            call()
+            best[name] = min(best[name], time.perf_counter() - start)
+    return best
 
 
 def row(knots: int, bounded: bool, rounds: int = 3, *, batched: bool = True) -> Row:
-    """Time the three solves on the problem of `knots` knots (see the module); without
-    `batched`, the vmapped solve is left out (batched_time NaN)."""
+    """Time the solves on the problem of `knots` knots (see the module); without
+    `batched`, the batch is left out (its fields NaN / 0)."""
     arm, cost, x0, dt = problem(knots, bounded)
     u_init = jnp.zeros((knots, arm.nu))
-    costs = batch_costs(arm, cost)
     shooting = crocoddyl_native_problem(arm, cost, x0, dt, knots)
     solver, run_crocoddyl = crocoddyl_solver(shooting, bounded)
     calls = {
@@ -225,25 +248,32 @@ def row(knots: int, bounded: bool, rounds: int = 3, *, batched: bool = True) -> 
         "crocoddyl": run_crocoddyl,
     }
     if batched:
-        calls["batch"] = lambda: jax.block_until_ready(solve_batch(arm, costs, x0, u_init, dt))
+        costs = batch_costs(arm, cost)
+        crocoddyl_batch = [
+            crocoddyl_solver(crocoddyl_native_problem(arm, one, x0, dt, knots), bounded)
+            for one in (jax.tree.map(lambda leaf, i=i: leaf[i], costs) for i in range(BATCH))
+        ]
+        calls |= {
+            "batch": lambda: ilqg_batch(arm, costs, x0, u_init, dt),
+            "vmap": lambda: jax.block_until_ready(solve_batch(arm, costs, x0, u_init, dt)),
+            "crocoddyl batch": lambda: [run() for _, run in crocoddyl_batch],
+        }
     results = {name: call() for name, call in calls.items()}  # compiles
-    best = dict.fromkeys(calls, float("inf"))
-    for _ in range(rounds):
-        for name, call in calls.items():
-            start = time.perf_counter()
-            call()
-            best[name] = min(best[name], time.perf_counter() - start)
+    best = _best_times(calls, rounds)
     ours = results["ilqg"]
     gap = abs(float(ours.cost) - solver.cost) / abs(solver.cost)
+    common = (knots, bounded, best["ilqg"], int(ours.iterations), best["crocoddyl"])
+    common += (int(solver.iter), gap, int(shooting.nthreads))
+    if not batched:
+        return Row(*common)
     return Row(
-        knots,
-        bounded,
-        best["ilqg"],
-        int(ours.iterations),
-        best["crocoddyl"],
-        int(solver.iter),
-        best.get("batch", float("nan")) / BATCH,
-        gap,
+        *common,
+        batched_time=best["batch"] / BATCH,
+        batched_iterations=int(np.sum(results["batch"].iterations)),
+        threads=min(available_cores(), BATCH),
+        vmapped_time=best["vmap"] / BATCH,
+        crocoddyl_batch_time=best["crocoddyl batch"] / BATCH,
+        crocoddyl_batch_iterations=sum(int(s.iter) for s, _ in crocoddyl_batch),
     )
 
 
@@ -254,32 +284,66 @@ def measure(quick: bool = False, *, rounds: int = 3) -> list[Row]:
 
 
 def report(rows: list[Row], console) -> None:
-    """Print the rows as a table on a rich `console`."""
+    """Print the rows as tables on a rich `console`."""
+    single = [
+        (str(r.knots), _bounds(r), f"{1e3 * r.ilqg_time:.2f}", str(r.ilqg_iterations),
+         f"{1e3 * r.crocoddyl_time:.2f}", str(r.crocoddyl_iterations),
+         f"{r.ilqg_time / r.crocoddyl_time:.2f}", f"{r.cost_gap:.1e}")
+        for r in rows
+    ]  # fmt: skip
+    console.print(
+        _table(
+            "iLQG against Crocoddyl (FDDP unbounded, BoxFDDP bounded), Nori-Frezza arm "
+            "reach, RK4 knots, Crocoddyl's native Pinocchio models (milliseconds)",
+            ("knots", "bounds", "iLQG", "iters", "Crocoddyl", "iters", "ratio", "|dJ|/J"),
+            single,
+        )
+    )
+    timed = [r for r in rows if r.batched_iterations]
+    batch = [
+        (str(r.knots), _bounds(r), f"{1e3 * r.batched_time:.2f}", str(r.batched_iterations),
+         f"{1e3 * r.vmapped_time:.2f}", f"{1e3 * r.crocoddyl_batch_time:.2f}",
+         str(r.crocoddyl_batch_iterations), f"{r.batched_time / r.crocoddyl_batch_time:.2f}",
+         f"{r.vmapped_time / r.crocoddyl_batch_time:.2f}")
+        for r in timed
+    ]  # fmt: skip
+    if batch:
+        console.print(
+            _table(
+                f"The same reach to {BATCH} targets {BATCH_RADIUS:g} m around the start, "
+                "per target (milliseconds; iterations summed over the batch)",
+                (
+                    "knots",
+                    "bounds",
+                    "ilqg_batch",
+                    "iters",
+                    "vmapped ilqg",
+                    "Crocoddyl",
+                    "iters",
+                    "ratio",
+                    "ratio vmapped",
+                ),  # fmt: skip
+                batch,
+            )
+        )
+    threads = ", ".join(sorted({f"Crocoddyl nthreads {r.crocoddyl_threads}" for r in rows}))
+    workers = ", ".join(sorted({f"ilqg_batch threads {r.threads}" for r in timed}))
+    console.print(
+        "Goal: ratio <= 1.5 per solve, and ilqg_batch < 1 per target on the batch "
+        f"(Crocoddyl solving the same problems one after another); {threads}; {workers}"
+    )
+
+
+def _table(title: str, columns: tuple[str, ...], cells: list[tuple[str, ...]]):
     from rich.table import Table
 
-    table = Table(
-        title="iLQG against Crocoddyl (FDDP unbounded, BoxFDDP bounded), Nori-Frezza arm "
-        "reach, RK4 knots, Crocoddyl's native Pinocchio models (milliseconds)"
-    )
-    columns = ("knots", "bounds", "iLQG", "iters", "Crocoddyl", "iters", "ratio",
-               f"batched/{BATCH}", "ratio", "|dJ|/J")  # fmt: skip
+    table = Table(title=title)
     for column in columns:
         table.add_column(column, justify="right")
-    for r in rows:
-        table.add_row(
-            str(r.knots),
-            f"+-{BOUND:g} N m" if r.bounded else "none",
-            f"{1e3 * r.ilqg_time:.2f}",
-            str(r.ilqg_iterations),
-            f"{1e3 * r.crocoddyl_time:.2f}",
-            str(r.crocoddyl_iterations),
-            f"{r.ilqg_time / r.crocoddyl_time:.2f}",
-            f"{1e3 * r.batched_time:.2f}",
-            f"{r.batched_time / r.crocoddyl_time:.2f}",
-            f"{r.cost_gap:.1e}",
-        )
-    console.print(table)
-    console.print(
-        "Goal: ratio <= 1.5 per solve and < 1 per target batched; batched: the time of "
-        f"{BATCH} vmapped solves (targets {BATCH_RADIUS:g} m around the start) per target"
-    )
+    for row_cells in cells:
+        table.add_row(*row_cells)
+    return table
+
+
+def _bounds(r: Row) -> str:
+    return f"+-{BOUND:g} N m" if r.bounded else "none"

@@ -10,6 +10,7 @@ from .ilqg import ILQGOptions as ILQGOptions
 from .ilqg import ILQGSolution as ILQGSolution
 from .ilqg import ReachingCost as ReachingCost
 from .ilqg import ilqg as ilqg
+from .ilqg_batch import ilqg_batch as ilqg_batch
 from .lq import FixedFinalStateLQ as FixedFinalStateLQ
 from .lq import MinimumJerk as MinimumJerk
 from .lq import controllability_gramian as controllability_gramian
