@@ -42,27 +42,35 @@ def zoh(A, B, dt):
 
 
 def test_long_horizon_first_gain_converges_to_dlqr():
-    """The Riccati map contracts geometrically: to first order S_k - S_inf =
-    Acl'^(N-k) (Q_f - S_inf) Acl^(N-k), Acl = A - B K the infinite-horizon closed loop,
-    so |L_0(N) - K| <= c rho^(2N), rho = max |eig(Acl)| < 1. With c measured at N = 10
-    (allowing a factor 10 for the non-normal transient), every longer horizon obeys the
-    bound, and at N = 300 (rho^600 < 1e-30) L_0 equals `control.dlqr`'s K to round-off
-    (1e-12 relative: the recursion's per-step round-off, damped by the contraction)."""
+    """The Riccati recursion's distance to the stationary solution S_inf obeys the exact
+    identity (the Riccati difference equation, de Souza, Gevers & Goodwin 1986)
+
+        S_k - S_inf = (A - B L_k)^T (S_{k+1} - S_inf) (A - B K),
+
+    K, S_inf `control.dlqr`'s: checked at every knot, to the round-off of the products
+    and of the DARE solution (its residual is checked first). Unrolled,
+    S_0 - S_inf = Phi^T (Q_f - S_inf) Acl^N with Acl = A - B K stable (rho < 1), so the
+    first gain converges geometrically, and at N = 300 (rho^300 < 1e-15) L_0 equals K
+    to round-off (1e-12 relative: the recursion's per-step round-off, damped by the
+    contraction)."""
     rng = np.random.default_rng(1)
     A, B = random_system(rng, 4, 2)
     Q, R, Qf = random_psd(rng, 4) + np.eye(4), random_psd(rng, 2) + np.eye(2), np.zeros((4, 4))
     K, S_inf, poles = control.dlqr(A, B, Q, R)
     rho = np.abs(poles).max()
     assert rho < 0.95
+    scale = np.abs(S_inf).max()
+    gain = np.linalg.solve(R + B.T @ S_inf @ B, B.T @ S_inf @ A)
+    dare = A.T @ S_inf @ A - S_inf - A.T @ S_inf @ B @ gain + Q
+    assert np.abs(dare).max() <= 1e-13 * scale
     solution = discrete_lqr(A, B, Q, R, Qf, horizon=300)
-    # one solve gives every horizon: L_k is the first gain of the horizon N - k
-    errors = np.abs(np.asarray(solution.gains)[::-1] - K).max(axis=(1, 2))  # index N - 1
-    c = errors[9] / rho**20
-    for N in (20, 40, 80):
-        assert errors[N - 1] <= 10 * c * rho ** (2 * N) + 1e-12 * np.abs(K).max()
-    assert errors[N - 1] < errors[9]  # and it does shrink
+    S, L = np.asarray(solution.S), np.asarray(solution.gains)
+    closed = A - B @ K
+    for k in range(300):
+        predicted = (A - B @ L[k]).T @ (S[k + 1] - S_inf) @ closed
+        np.testing.assert_allclose(S[k] - S_inf, predicted, rtol=0, atol=1e-12 * scale)
     np.testing.assert_allclose(solution.gains[0], K, rtol=0, atol=1e-12 * np.abs(K).max())
-    np.testing.assert_allclose(solution.S[0], S_inf, rtol=0, atol=1e-11 * np.abs(S_inf).max())
+    np.testing.assert_allclose(solution.S[0], S_inf, rtol=0, atol=1e-11 * scale)
     assert bool(solution.ok)
 
 
