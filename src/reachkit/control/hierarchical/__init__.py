@@ -7,3 +7,13 @@ from .compatibility import euler_step_matrix as euler_step_matrix
 from .compatibility import implicit_step_matrix as implicit_step_matrix
 from .compatibility import predictive_dynamics as predictive_dynamics
 from .compatibility import step_matrix as step_matrix
+from .low_level import AbstractHighLevelDynamics as AbstractHighLevelDynamics
+from .low_level import HierarchicalLowLevel as HierarchicalLowLevel
+from .low_level import LinearHighLevelDynamics as LinearHighLevelDynamics
+from .low_level import point_mass_dynamics as point_mass_dynamics
+from .low_level import velocity_command_dynamics as velocity_command_dynamics
+from .redundancy import least_cost_control as least_cost_control
+from .redundancy import mixed_cost_control as mixed_cost_control
+from .redundancy import null_space_basis as null_space_basis
+from .redundancy import potential_control as potential_control
+from .redundancy import weighted_pseudo_inverse as weighted_pseudo_inverse

@@ -1,0 +1,205 @@
+"""The low-level controller u(v, x) of Todorov, Li & Pan (2005), section 3.1.
+
+For a control-affine plant x' = a(x) + B(x) u and task parameters y = h(x) (eq. 3),
+with H = dh/dx by autodiff, y' = H (a + B u) (eq. 5). The low level makes y follow
+prescribed high-level dynamics y' = f(y) + G(y) v (eq. 6) at least control cost:
+
+    minimize r(u, x)  s.t.  H B u = f(y) + G(y) v - H a                        (7)
+
+with r = 1/2 u^T R u (eq. 8: eq. 11), plus the potential term (a + B u)^T grad g
+(eq. 12: eq. 14), both by `least_cost_control` (the range-space solve, which also
+takes the rows of eq. 7 that hold identically, as for y = [p; p']), or as the mixed
+cost of eq. (15) (`mixed_cost_control`). Where u does not move y instantaneously
+(H B = 0), a and B are replaced by the predictive a~, B~ of eq. (27) for a step
+`prediction` [s]. The implicit method (eq. 37) drops f(y) - H a from the constraint:
+the high level is then responsible for the passive dynamics.
+"""
+
+from __future__ import annotations
+
+import abc
+from collections.abc import Callable
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import Array
+
+from ..._validate import check_finite, check_shape, check_symmetric_positive_definite
+from ...plants._plant import AbstractPlant
+from ..compose.hierarchy import AbstractLowLevel
+from .compatibility import METHODS, predictive_dynamics
+from .redundancy import least_cost_control, mixed_cost_control
+
+#: The low level's ways of solving eq. (7) (`HierarchicalLowLevel.solver`).
+SOLVERS = ("constrained", "mixed")
+
+
+class AbstractHighLevelDynamics(eqx.Module):
+    """Prescribed high-level dynamics y' = f(y) + G(y) v (eq. 6), y (ny,), v (nv,)."""
+
+    @property
+    @abc.abstractmethod
+    def ny(self) -> int: ...
+
+    @property
+    @abc.abstractmethod
+    def nv(self) -> int: ...
+
+    @abc.abstractmethod
+    def f(self, y: Array) -> Array:
+        """The passive high-level dynamics f(y) (ny,)."""
+
+    @abc.abstractmethod
+    def G(self, y: Array) -> Array:
+        """The command matrix G(y) (ny, nv)."""
+
+
+class LinearHighLevelDynamics(AbstractHighLevelDynamics):
+    """y' = F y + f0 + G v with constant F (ny, ny), f0 (ny,), G (ny, nv): the trivial
+    point mass (eq. 51, `point_mass_dynamics`), the velocity command of section 4.3
+    (`velocity_command_dynamics`) and the fitted linear models of eq. (58)."""
+
+    F: Array
+    f0: Array
+    G_matrix: Array
+
+    def __init__(self, F, G, f0=None):
+        F, G = np.asarray(F, float), np.asarray(G, float)
+        if F.ndim != 2 or F.shape[0] != F.shape[1]:
+            raise ValueError(f"F must be a square matrix (ny, ny), got shape {F.shape}")
+        check_shape("G", G, (F.shape[0], None))
+        f0 = np.zeros(F.shape[0]) if f0 is None else np.asarray(f0, float)
+        check_shape("f0", f0, (F.shape[0],))
+        for name, value in (("F", F), ("G", G), ("f0", f0)):
+            check_finite(name, value)
+        self.F, self.f0, self.G_matrix = jnp.asarray(F), jnp.asarray(f0), jnp.asarray(G)
+
+    @property
+    def ny(self) -> int:
+        return self.F.shape[0]
+
+    @property
+    def nv(self) -> int:
+        return self.G_matrix.shape[1]
+
+    def f(self, y: Array) -> Array:
+        return self.F @ y + self.f0
+
+    def G(self, y: Array) -> Array:
+        return self.G_matrix
+
+
+def point_mass_dynamics(dim: int) -> LinearHighLevelDynamics:
+    """Eq. (51): y = [p; p'] (2 dim), f(y) = [p'; 0], G = [0; I]: p'' = v."""
+    _check_dim(dim)
+    eye, zero = np.eye(dim), np.zeros((dim, dim))
+    return LinearHighLevelDynamics(np.block([[zero, eye], [zero, zero]]), np.vstack([zero, eye]))
+
+
+def velocity_command_dynamics(dim: int) -> LinearHighLevelDynamics:
+    """Section 4.3: y = p (dim), f = 0, G = I: p' = v."""
+    _check_dim(dim)
+    return LinearHighLevelDynamics(np.zeros((dim, dim)), np.eye(dim))
+
+
+def _check_dim(dim) -> None:
+    if not (isinstance(dim, int) and not isinstance(dim, bool) and dim >= 1):
+        raise ValueError(f"dim must be a positive integer, got {dim!r}")
+
+
+class HierarchicalLowLevel(AbstractLowLevel):
+    """u(v, x) of eq. (7) for `plant`, task parameters y = task_map(x) and prescribed
+    `dynamics` (module docstring).
+
+    Fields: plant (control-affine); task_map: h, a pure function x (nx,) -> y (ny,)
+    (a bound method of a plant, e.g. `chain.output`, is a pytree); dynamics: an
+    `AbstractHighLevelDynamics` of the same ny; R (nu, nu) the control cost of eq.
+    (8), symmetric positive definite; potential: g(x) -> () of eq. (12) or None;
+    prediction: None (instantaneous a, B) or the step [s] of the predictive a~, B~
+    (eq. 27) with `method` ("exact", "implicit" or a number of Euler sub-steps);
+    implicit: the implicit method's constraint H B u = G v (eq. 37); solver:
+    "constrained" (eqs. 11/14; c in the range of H B) or "mixed" (eq. 15 with
+    `weights` (lambda_1, lambda_2), the plant's control bounds as c(u)).
+    """
+
+    plant: AbstractPlant
+    task_map: Callable
+    dynamics: AbstractHighLevelDynamics
+    R: Array = eqx.field(converter=lambda r: jnp.asarray(r, jnp.float64))
+    potential: Callable | None = None
+    prediction: float | None = eqx.field(static=True, default=None)
+    method: str | int = eqx.field(static=True, default="exact")
+    implicit: bool = eqx.field(static=True, default=False)
+    solver: str = eqx.field(static=True, default="constrained")
+    weights: tuple[float, float] = eqx.field(static=True, default=(1e6, 1e6))
+
+    def __check_init__(self):
+        if not isinstance(self.plant, AbstractPlant):
+            raise TypeError(f"plant must be an AbstractPlant, got {type(self.plant).__name__}")
+        if not callable(self.task_map):
+            raise TypeError(f"task_map must be a function x -> y, got {self.task_map!r}")
+        if not isinstance(self.dynamics, AbstractHighLevelDynamics):
+            raise TypeError(
+                f"dynamics must be an AbstractHighLevelDynamics, got {type(self.dynamics).__name__}"
+            )
+        ny = jax.eval_shape(self.task_map, jnp.zeros(self.plant.nx)).shape
+        if ny != (self.dynamics.ny,):
+            raise ValueError(
+                f"task_map gives y of shape {ny}, the dynamics expect ({self.dynamics.ny},)"
+            )
+        check_shape("R", self.R, (self.plant.nu, self.plant.nu))
+        check_symmetric_positive_definite("R", self.R)
+        if self.potential is not None and not callable(self.potential):
+            raise TypeError(
+                f"potential must be a function x -> g(x) or None, got {self.potential!r}"
+            )
+        if self.prediction is not None and not (
+            isinstance(self.prediction, float | int) and self.prediction > 0
+        ):
+            raise ValueError(f"prediction must be None or a step > 0 [s], got {self.prediction!r}")
+        if not (self.method in METHODS or isinstance(self.method, int)):
+            raise ValueError(f"method must be one of {METHODS} or an integer, got {self.method!r}")
+        if self.solver not in SOLVERS:
+            raise ValueError(f"solver must be one of {SOLVERS}, got {self.solver!r}")
+        if not (len(self.weights) == 2 and self.weights[0] > 0 and self.weights[1] >= 0):
+            raise ValueError(f"weights must be (lambda_1 > 0, lambda_2 >= 0), got {self.weights!r}")
+
+    @property
+    def nv(self) -> int:
+        return self.dynamics.nv
+
+    def task_parameters(self, x: Array) -> Array:
+        """y = h(x) (eq. 3)."""
+        check_shape("x", x, (self.plant.nx,))
+        return self.task_map(x)
+
+    def plant_dynamics(self, x: Array) -> tuple[Array, Array]:
+        """(a(x), B(x)), or the predictive (a~, B~) of eq. (27) with `prediction`."""
+        if self.prediction is None:
+            return self.plant.drift(x), self.plant.control_matrix(x)
+        return predictive_dynamics(self.plant, x, self.prediction, self.method)
+
+    def constraint(self, v: Array, x: Array) -> tuple[Array, Array]:
+        """(X, c) of eq. (7): X = H B (ny, nu) and c = f(y) + G(y) v - H a (ny,), or
+        c = G(y) v for the implicit method (eq. 37)."""
+        y = self.task_map(x)
+        H = jax.jacfwd(self.task_map)(x)
+        a, B = self.plant_dynamics(x)
+        command = self.dynamics.G(y) @ v
+        c = command if self.implicit else self.dynamics.f(y) + command - H @ a
+        return H @ B, c
+
+    def control(self, v: Array, x: Array) -> Array:
+        """u(v, x) (nu,) for the command v (nv,) at the plant state x (nx,)."""
+        X, c = self.constraint(v, x)
+        d = None
+        if self.potential is not None:
+            _, B = self.plant_dynamics(x)
+            d = B.T @ jax.grad(self.potential)(x)  # the u-dependent part of eq. (12)
+        if self.solver == "mixed":
+            return mixed_cost_control(
+                X, c, self.R, self.weights, d, self.plant.u_min, self.plant.u_max
+            )
+        return least_cost_control(X, self.R, c, d)

@@ -1,0 +1,185 @@
+"""The low-level controller of Todorov-Li-Pan section 3.1 on rigid arms: with y = [p; p']
+and the point-mass dynamics it is eq. (53) and gives the commanded hand acceleration
+exactly; with y = p it needs the predictive dynamics (H B = 0) and then meets eq. (7)
+with them; the potential term lowers the cost of eq. (12); the implicit method's
+constraint; validation."""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from reachkit import plants
+from reachkit.control.hierarchical import (
+    HierarchicalLowLevel,
+    point_mass_dynamics,
+    velocity_command_dynamics,
+)
+
+EPS = np.finfo(float).eps
+
+
+@eqx.filter_jit
+def control(low, v, x):
+    """u(v, x) for a batch of commands and states."""
+    return jax.vmap(low.control)(v, x)
+
+
+@eqx.filter_jit
+def constraint(low, v, x):
+    return jax.vmap(low.constraint)(v, x)
+
+
+@pytest.fixture(scope="module")
+def arm():
+    """The planar 3-link arm of section 5.1, with gravity (n(q, qd) has a gravity part)."""
+    return plants.planar_family(3)
+
+
+def hand_state(chain):
+    """y = [p; p'] = [k(q); J(q) qd] (eq. 46)."""
+
+    def h(x):
+        q, qd = x[: chain.nq], x[chain.nq :]
+        return jnp.concatenate([chain.output(x), chain.output_jacobian(q) @ qd])
+
+    return h
+
+
+def states(chain, count, seed=0):
+    rng = np.random.default_rng(seed)
+    q = rng.uniform(-np.pi, np.pi, (count, chain.nq))
+    qd = rng.uniform(-1, 1, (count, chain.nq))
+    return jnp.asarray(np.concatenate([q, qd], 1)), jnp.asarray(rng.uniform(-10, 10, (count, 2)))
+
+
+def test_hand_state_with_point_mass_dynamics_is_eq_53(arm):
+    """u = (J M^-1)^+ (p''* - Jdot qd + J M^-1 n) (eq. 53) for R = I, and the arm then has
+    the commanded hand acceleration: J qdd + Jdot qd = v (the constraint's second row;
+    the first, p' = J qd, holds identically)."""
+    low = HierarchicalLowLevel(arm, hand_state(arm), point_mass_dynamics(2), np.eye(3))
+    x, v = states(arm, 6)
+    u = control(low, v, x)
+
+    def reference(x, v, u):
+        q, qd = x[:3], x[3:]
+        J, M = arm.output_jacobian(q), arm.mass_matrix(q)
+        jm = J @ jnp.linalg.inv(M)
+        tau = jnp.linalg.pinv(jm) @ (v - arm.output_jdot_qdot(q, qd) + jm @ arm.bias(q, qd))
+        hand = J @ arm.forward_dynamics(q, qd, u) + arm.output_jdot_qdot(q, qd)
+        return tau, hand, jnp.linalg.cond(jm)
+
+    expected, hand, cond = jax.jit(jax.vmap(reference))(x, v, u)
+    # a backward-stable solve of the Gram of J M^-1 errs by cond^2 eps
+    tol = 1e3 * EPS * (np.asarray(cond)[:, None] ** 2) * np.abs(np.asarray(expected)).max()
+    assert np.all(np.abs(np.asarray(u - expected)) <= tol)
+    assert np.all(np.abs(np.asarray(hand - v)) <= tol)
+
+
+def test_hand_position_needs_the_predictive_dynamics(arm):
+    """y = p: H B = 0 (torque does not move the hand's position instantaneously); with
+    the predictive dynamics of a 10 ms step, H B~ has full rank and u meets eq. (7)
+    with a~, B~: H B~ u = v - H a~ (the predicted hand velocity is the command)."""
+    x, v = states(arm, 4, seed=1)
+    instantaneous = HierarchicalLowLevel(arm, arm.output, velocity_command_dynamics(2), np.eye(3))
+    X, _ = constraint(instantaneous, v, x)
+    assert float(jnp.abs(X).max()) == 0.0
+    low = HierarchicalLowLevel(
+        arm, arm.output, velocity_command_dynamics(2), np.eye(3), prediction=0.01
+    )
+    X, c = constraint(low, v, x)
+    assert all(np.linalg.matrix_rank(np.asarray(one)) == 2 for one in X)
+    u = control(low, v, x)
+
+    def predicted_velocity(x, u):
+        a_tilde, b_tilde = low.plant_dynamics(x)
+        return jax.jacfwd(arm.output)(x) @ (a_tilde + b_tilde @ u)
+
+    np.testing.assert_allclose(jax.jit(jax.vmap(predicted_velocity))(x, u), v, atol=1e-9)
+
+
+def test_point_mass_velocity_command_moves_the_predicted_position():
+    """The seed's point mass (x = [p; v], y = p) under eq. (27): an Euler step of the
+    predictive dynamics moves p by dt times the command, p + dt v*, exactly."""
+    mass = plants.double_integrator(1)
+    dt = 0.02
+    low = HierarchicalLowLevel(
+        mass, lambda x: x[:1], velocity_command_dynamics(1), np.eye(1), prediction=dt
+    )
+    x, command = jnp.array([0.1, -0.4]), jnp.array([0.7])
+    u = low.control(command, x)
+    a_tilde, b_tilde = low.plant_dynamics(x)
+    predicted = x + dt * (a_tilde + b_tilde @ u)
+    np.testing.assert_allclose(predicted[:1], x[:1] + dt * command, rtol=0, atol=8 * EPS)
+
+
+def target_posture(x):
+    """g(x) of eq. (12): half the squared distance of qd to a joint velocity. (A g of q
+    alone has B^T grad g = 0, B = [0; M^-1]: torque does not move q instantaneously.)"""
+    return 0.5 * jnp.sum((x[3:] - jnp.array([0.3, 0.5, -0.2])) ** 2)
+
+
+def test_potential_lowers_the_cost_of_eq_12(arm):
+    """With g(x) the constraint still holds, and the cost 1/2 u^T R u + (a + B u)^T grad g
+    of eq. (12) is no larger than at the solution of eq. (11), which ignores g (eq. 14
+    minimizes it over the same constraint set)."""
+    args = (arm, hand_state(arm), point_mass_dynamics(2), np.eye(3))
+    plain = HierarchicalLowLevel(*args)
+    shaped = HierarchicalLowLevel(*args, potential=target_posture)
+    x, v = states(arm, 4, seed=2)
+    u0, u1 = control(plain, v, x), control(shaped, v, x)
+    X, c = constraint(shaped, v, x)
+    np.testing.assert_allclose(jnp.einsum("bij,bj->bi", X, u1), c, rtol=0, atol=1e-9)
+
+    def cost(x, u):
+        return 0.5 * u @ u + (arm.drift(x) + arm.control_matrix(x) @ u) @ jax.grad(target_posture)(
+            x
+        )
+
+    costs = jax.jit(jax.vmap(cost))
+    before, after = costs(x, u0), costs(x, u1)
+    assert np.all(np.asarray(after) <= np.asarray(before) + 1e-12 * np.abs(np.asarray(before)))
+    assert np.any(np.asarray(after) < np.asarray(before))
+
+
+def test_implicit_method_constraint_is_g_v(arm):
+    """Eq. (37): the constraint H B u = G v, without f(y) - H a."""
+    low = HierarchicalLowLevel(
+        arm, hand_state(arm), point_mass_dynamics(2), np.eye(3), implicit=True
+    )
+    x, v = states(arm, 2, seed=3)
+    X, c = constraint(low, v, x)
+    np.testing.assert_allclose(c[:, 2:], v, rtol=0, atol=0)
+    np.testing.assert_allclose(c[:, :2], 0, rtol=0, atol=0)
+    u = control(low, v, x)
+    np.testing.assert_allclose(jnp.einsum("bij,bj->bi", X[:, 2:], u), v, rtol=0, atol=1e-9)
+
+
+def test_batched_equals_single(arm):
+    low = HierarchicalLowLevel(arm, hand_state(arm), point_mass_dynamics(2), np.eye(3))
+    x, v = states(arm, 5, seed=4)
+    single = eqx.filter_jit(lambda low, v, x: low.control(v, x))(low, v[2], x[2])
+    np.testing.assert_allclose(control(low, v, x)[2], single, rtol=0, atol=1e-12)
+
+
+def test_validation(arm):
+    h, dyn = hand_state(arm), point_mass_dynamics(2)
+    with pytest.raises(ValueError, match="task_map gives y of shape"):
+        HierarchicalLowLevel(arm, arm.output, dyn, np.eye(3))
+    with pytest.raises(ValueError, match="R must have shape"):
+        HierarchicalLowLevel(arm, h, dyn, np.eye(2))
+    with pytest.raises(ValueError, match=r"R.* must be positive definite"):
+        HierarchicalLowLevel(arm, h, dyn, -np.eye(3))
+    with pytest.raises(ValueError, match="prediction must be None or a step > 0"):
+        HierarchicalLowLevel(arm, h, dyn, np.eye(3), prediction=0.0)
+    with pytest.raises(ValueError, match="solver must be one of"):
+        HierarchicalLowLevel(arm, h, dyn, np.eye(3), solver="qp")
+    with pytest.raises(TypeError, match="dynamics must be an AbstractHighLevelDynamics"):
+        HierarchicalLowLevel(arm, h, "point mass", np.eye(3))
+    with pytest.raises(TypeError, match="plant must be an AbstractPlant"):
+        HierarchicalLowLevel("arm", h, dyn, np.eye(3))
+    with pytest.raises(ValueError, match="dim must be a positive integer"):
+        point_mass_dynamics(0)
