@@ -7,6 +7,12 @@ from .compatibility import euler_step_matrix as euler_step_matrix
 from .compatibility import implicit_step_matrix as implicit_step_matrix
 from .compatibility import predictive_dynamics as predictive_dynamics
 from .compatibility import step_matrix as step_matrix
+from .fitting import DynamicsFit as DynamicsFit
+from .fitting import LeastSquaresFit as LeastSquaresFit
+from .fitting import fit_dynamics as fit_dynamics
+from .fitting import fit_quadratic_cost as fit_quadratic_cost
+from .fitting import least_squares_fit as least_squares_fit
+from .fitting import passive_mismatch as passive_mismatch
 from .low_level import AbstractHighLevelDynamics as AbstractHighLevelDynamics
 from .low_level import HierarchicalLowLevel as HierarchicalLowLevel
 from .low_level import LinearHighLevelDynamics as LinearHighLevelDynamics

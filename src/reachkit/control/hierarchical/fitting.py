@@ -1,0 +1,144 @@
+"""High-level dynamics and cost models fitted to the plant (Todorov, Li & Pan 2005,
+section 3.3, eqs. 32-35 and 58).
+
+From data (x^(k), u^(k)) of some controller, the learning targets are the rates of the
+task parameters and the control cost; the model is linear in its coefficients for
+user-chosen basis functions, so ordinary least squares fits it:
+
+    rate(y) ~ Theta^T phi(y) + sum_j psi_j(y) Gamma_j v~          (eqs. 32-33, 58)
+    r ~ v~^T R v~                                                 (eqs. 34, 58)
+
+with v~ = v~(u, x) the meaning chosen for the high-level control (e.g. hand force).
+Eq. (58) is the case phi(y) = y, psi = 1, rate = p''. Each fit reports the share of
+variance explained per target, both about the targets' mean (1 - SS_res / SS_about_mean,
+the usual R^2) and about zero (1 - SS_res / sum target^2), since the seed does not say
+which it reports.
+
+Eq. (35) -- a function f with f(h(x)) = H(x) a(x) exists iff H a is constant on each
+level set of h -- is checked in its infinitesimal form: the derivative of H(x) a(x)
+along the tangent space of the level set, d(H a)/dx N(x) with N an orthonormal basis of
+the null space of H(x), vanishes (`passive_mismatch`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import Array
+
+from ..._validate import check_finite, check_shape
+from ...plants._plant import AbstractPlant
+from .redundancy import null_space_basis
+
+
+class LeastSquaresFit(NamedTuple):
+    """coefficients (n_features, n_targets) of targets ~ features @ coefficients, and per
+    target (n_targets,): variance_explained (about the mean), variance_explained_raw
+    (about zero), rms_residual."""
+
+    coefficients: np.ndarray
+    variance_explained: np.ndarray
+    variance_explained_raw: np.ndarray
+    rms_residual: np.ndarray
+
+
+def least_squares_fit(features, targets) -> LeastSquaresFit:
+    """Ordinary least squares of targets (N, m) on features (N, k) (`numpy.linalg.lstsq`),
+    with the variance explained of each target (module docstring). N >= k."""
+    features, targets = np.asarray(features, float), np.asarray(targets, float)
+    if targets.ndim == 1:
+        targets = targets[:, None]
+    check_shape("features", features, (None, None))
+    check_shape("targets", targets, (features.shape[0], None))
+    check_finite("features", features)
+    check_finite("targets", targets)
+    if features.shape[0] < features.shape[1]:
+        raise ValueError(
+            f"a least-squares fit needs at least as many samples as features, got "
+            f"{features.shape[0]} samples of {features.shape[1]} features"
+        )
+    coefficients = np.linalg.lstsq(features, targets, rcond=None)[0]
+    residual = targets - features @ coefficients
+    ss_res = np.sum(residual**2, axis=0)
+    about_mean = np.sum((targets - targets.mean(axis=0)) ** 2, axis=0)
+    about_zero = np.sum(targets**2, axis=0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        explained = np.where(about_mean > 0, 1 - ss_res / about_mean, np.nan)
+        raw = np.where(about_zero > 0, 1 - ss_res / about_zero, np.nan)
+    return LeastSquaresFit(coefficients, explained, raw, np.sqrt(ss_res / len(targets)))
+
+
+def dynamics_features(ys, commands, passive_basis: Callable, command_basis: Callable | None = None):
+    """The regressors of rate ~ Theta^T phi(y) + sum_j psi_j(y) Gamma_j v~: for each
+    sample [phi(y), psi(y) kron v~] (N, k_phi + k_psi nv); ys (N, ny), commands (N, nv),
+    passive_basis phi: y -> (k_phi,), command_basis psi: y -> (k_psi,) (default 1, a
+    constant G)."""
+    ys, commands = jnp.asarray(ys, jnp.float64), jnp.asarray(commands, jnp.float64)
+    check_shape("commands", commands, (ys.shape[0], None))
+    command_basis = command_basis or (lambda y: jnp.ones(1))
+
+    def one(y, v):
+        return jnp.concatenate([passive_basis(y), jnp.kron(command_basis(y), v)])
+
+    return np.asarray(jax.vmap(one)(ys, commands))
+
+
+class DynamicsFit(NamedTuple):
+    """A fitted rate model: passive (k_phi, m) = Theta, command (k_psi, m, nv) = the
+    Gamma_j, and the fit's statistics (`LeastSquaresFit`)."""
+
+    passive: np.ndarray
+    command: np.ndarray
+    fit: LeastSquaresFit
+
+
+def fit_dynamics(
+    ys, commands, rates, passive_basis: Callable, command_basis: Callable | None = None
+) -> DynamicsFit:
+    """Eqs. (32)-(33) / (58) by least squares: rates (N, m) ~ Theta^T phi(y) + sum_j
+    psi_j(y) Gamma_j v~, from samples ys (N, ny), commands v~ (N, nv); see
+    `dynamics_features`. The rates are what the model predicts: y' (eqs. 32-33) or,
+    for y = [p; p'], the hand acceleration p'' (eq. 58)."""
+    features = dynamics_features(ys, commands, passive_basis, command_basis)
+    rates = np.asarray(rates, float)
+    rates = rates[:, None] if rates.ndim == 1 else rates
+    fit = least_squares_fit(features, rates)
+    k_phi = np.asarray(passive_basis(jnp.asarray(ys)[0])).shape[0]
+    nv = np.asarray(commands).shape[1]
+    command = fit.coefficients[k_phi:].reshape(-1, nv, rates.shape[1]).transpose(0, 2, 1)
+    return DynamicsFit(fit.coefficients[:k_phi], command, fit)
+
+
+def fit_quadratic_cost(commands, costs) -> tuple[np.ndarray, LeastSquaresFit]:
+    """Eq. (34) / (58): the symmetric R (nv, nv) of r ~ v~^T R v~ by least squares on
+    the products v~_i v~_j, i <= j, from commands (N, nv) and costs r (N,)."""
+    commands = np.asarray(commands, float)
+    check_shape("costs", np.asarray(costs), (commands.shape[0],))
+    rows, cols = np.triu_indices(commands.shape[1])
+    products = commands[:, rows] * commands[:, cols]
+    fit = least_squares_fit(products, costs)
+    R = np.zeros((commands.shape[1],) * 2)
+    upper = fit.coefficients[:, 0] / np.where(rows == cols, 1.0, 2.0)
+    R[rows, cols] = upper
+    R[cols, rows] = upper
+    return R, fit
+
+
+def passive_mismatch(plant: AbstractPlant, task_map: Callable, x) -> Array:
+    """The infinitesimal form of eq. (35) at x (nx,): D(H a)(x) N(x) (ny, nx - ny), the
+    change of H a along an orthonormal basis N of the tangent space of the level set of
+    h (the null space of H(x), of full row rank). Zero for every x iff H a is constant
+    on (connected) level sets, i.e. iff an exact f(y) = H a exists (eq. 32)."""
+    if not isinstance(plant, AbstractPlant):
+        raise TypeError(f"plant must be an AbstractPlant, got {type(plant).__name__}")
+    x = jnp.asarray(x, jnp.float64)
+    check_shape("x", x, (plant.nx,))
+
+    def passive_rate(x):
+        return jax.jacfwd(task_map)(x) @ plant.drift(x)
+
+    return jax.jacfwd(passive_rate)(x) @ null_space_basis(jax.jacfwd(task_map)(x))

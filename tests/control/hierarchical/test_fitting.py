@@ -1,0 +1,131 @@
+"""High-level model fitting (Todorov-Li-Pan eqs. 32-35, 58): exact recovery of known
+linear models and quadratic costs from noiseless data, the two variance-explained
+conventions on noisy data, and eq. (35)'s infinitesimal check against the linear case
+(eq. 36) in closed form."""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from reachkit import plants
+from reachkit.control.hierarchical import (
+    fit_dynamics,
+    fit_quadratic_cost,
+    least_squares_fit,
+    null_space_basis,
+    passive_mismatch,
+)
+from reachkit.plants import LinearPlant
+
+EPS = np.finfo(float).eps
+
+
+def test_noiseless_linear_model_is_recovered_exactly():
+    """Eq. (58): p'' = F [p; p'] + G v~, from samples of a known F (2, 4), G (2, 2)."""
+    rng = np.random.default_rng(0)
+    F, G = rng.normal(size=(2, 4)), rng.normal(size=(2, 2))
+    ys, commands = rng.normal(size=(200, 4)), rng.normal(size=(200, 2))
+    rates = ys @ F.T + commands @ G.T
+    model = fit_dynamics(ys, commands, rates, passive_basis=lambda y: y)
+    np.testing.assert_allclose(model.passive.T, F, atol=1e-12)
+    np.testing.assert_allclose(model.command[0], G, atol=1e-12)
+    np.testing.assert_allclose(model.fit.variance_explained, 1.0, atol=1e-12)
+
+
+def test_state_dependent_command_basis():
+    """G(y) = Gamma_0 + y_0 Gamma_1 with psi(y) = [1, y_0], and phi(y) = [1, y]: an
+    affine f (a constant term, as gravity gives) and a G that varies with y."""
+    rng = np.random.default_rng(1)
+    theta = rng.normal(size=(3, 2))  # phi = [1, y0, y1] -> 2 rates
+    gammas = rng.normal(size=(2, 2, 2))
+    ys, commands = rng.normal(size=(300, 2)), rng.normal(size=(300, 2))
+    features = np.concatenate([np.ones((300, 1)), ys], 1)
+    rates = features @ theta
+    rates += np.einsum("rv,bv->br", gammas[0], commands)
+    rates += ys[:, :1] * np.einsum("rv,bv->br", gammas[1], commands)
+    model = fit_dynamics(
+        ys,
+        commands,
+        rates,
+        passive_basis=lambda y: jnp.concatenate([jnp.ones(1), y]),
+        command_basis=lambda y: jnp.stack([1.0, y[0]]),
+    )
+    np.testing.assert_allclose(model.passive, theta, atol=1e-12)
+    np.testing.assert_allclose(model.command, gammas, atol=1e-12)
+
+
+def test_variance_explained_about_the_mean_and_about_zero():
+    """Targets t = 3 + x + noise (sigma 0.5, x ~ N(0, 1)), fitted on x alone: about the
+    mean 1 - SS_res/SS_tot, about zero 1 - SS_res/sum t^2. The unexplained offset
+    leaves residual variance 0.25 + 9; both ratios follow, within the sampling error
+    of N = 20000 samples (relative standard error sqrt(2 / N) = 1%)."""
+    rng = np.random.default_rng(2)
+    x = rng.normal(size=(20000, 1))
+    t = 3 + x[:, 0] + 0.5 * rng.normal(size=20000)
+    fit = least_squares_fit(x, t)
+    # slope stays near 1; the residual carries the offset 3 and the noise
+    residual = 9 + 0.25
+    np.testing.assert_allclose(fit.variance_explained, 1 - residual / 1.25, rtol=0.05)
+    np.testing.assert_allclose(fit.variance_explained_raw, 1 - residual / (9 + 1.25), rtol=0.05)
+    with_offset = least_squares_fit(np.concatenate([np.ones((20000, 1)), x], 1), t)
+    np.testing.assert_allclose(with_offset.variance_explained, 1 - 0.25 / 1.25, rtol=0.05)
+    assert with_offset.variance_explained_raw[0] > with_offset.variance_explained[0]
+
+
+def test_quadratic_cost_is_recovered():
+    """Eq. (58)'s r = v~^T R v~ for a symmetric R, from noiseless samples."""
+    rng = np.random.default_rng(3)
+    factor = rng.normal(size=(3, 3))
+    R = factor @ factor.T
+    commands = rng.normal(size=(100, 3))
+    costs = np.einsum("bi,ij,bj->b", commands, R, commands)
+    fitted, fit = fit_quadratic_cost(commands, costs)
+    np.testing.assert_allclose(fitted, R, atol=1e-12)
+    np.testing.assert_allclose(fit.variance_explained, 1.0, atol=1e-12)
+
+
+def test_passive_mismatch_is_h_a_n_for_linear_plants():
+    """Linear h = H x and a = A x (eq. 36): D(H a) N = H A N, zero iff A maps the null
+    space of H into itself. A block-triangular A keeps null(H) = span(e_3, e_4)
+    invariant; a generic A does not."""
+    H = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0]])
+    rng = np.random.default_rng(4)
+    invariant = rng.normal(size=(4, 4))
+    invariant[:2, 2:] = 0.0  # A e_3, A e_4 stay in span(e_3, e_4)
+    generic = rng.normal(size=(4, 4))
+    x = jnp.asarray(rng.normal(size=4))
+    for A, zero in ((invariant, True), (generic, False)):
+        plant = LinearPlant(A, np.zeros((4, 1)))
+        mismatch = np.asarray(passive_mismatch(plant, lambda x: jnp.asarray(H) @ x, x))
+        expected = H @ A @ np.asarray(null_space_basis(H))
+        np.testing.assert_allclose(mismatch, expected, rtol=0, atol=16 * EPS)
+        assert (np.abs(mismatch).max() <= 16 * EPS) == zero
+
+
+def test_a_redundant_arm_violates_eq_35():
+    """y = [p; p'] on the 3-link arm with gravity: the hand's passive acceleration
+    changes within the level set (postures and velocities with the same hand state),
+    so no exact f(y) exists and the adapted model is only a fit."""
+    arm = plants.planar_family(3)
+
+    def hand_state(x):
+        q, qd = x[:3], x[3:]
+        return jnp.concatenate([arm.output(x), arm.output_jacobian(q) @ qd])
+
+    x = jnp.array([0.3, 0.8, -0.4, 0.2, -0.1, 0.3])
+    mismatch = np.asarray(passive_mismatch(arm, hand_state, x))
+    assert mismatch.shape == (4, 2)
+    assert np.abs(mismatch[2:]).max() > 1e-3  # the acceleration rows
+
+
+def test_validation():
+    with pytest.raises(ValueError, match="at least as many samples as features"):
+        least_squares_fit(np.ones((2, 3)), np.ones(2))
+    with pytest.raises(ValueError, match="targets must have shape"):
+        least_squares_fit(np.ones((4, 2)), np.ones((3, 1)))
+    with pytest.raises(ValueError, match="features must be finite"):
+        least_squares_fit(np.full((4, 2), np.nan), np.ones(4))
+    with pytest.raises(TypeError, match="plant must be an AbstractPlant"):
+        passive_mismatch("arm", lambda x: x, jnp.zeros(2))
