@@ -13,6 +13,7 @@ from .fitting import fit_dynamics as fit_dynamics
 from .fitting import fit_quadratic_cost as fit_quadratic_cost
 from .fitting import least_squares_fit as least_squares_fit
 from .fitting import passive_mismatch as passive_mismatch
+from .high_level import LQHighLevel as LQHighLevel
 from .low_level import AbstractHighLevelDynamics as AbstractHighLevelDynamics
 from .low_level import HierarchicalLowLevel as HierarchicalLowLevel
 from .low_level import LinearHighLevelDynamics as LinearHighLevelDynamics
