@@ -1,0 +1,67 @@
+"""Torques for a desired end-effector acceleration p''* of a redundant arm, by the
+dynamic methods Todorov, Li & Pan (2005) compare in section 4.2 and Fig. 4.
+
+With M(q) the inertia, n(q, qd) the bias forces (`Chain.bias`: Coriolis, centripetal,
+gravity; eq. 43), J the hand Jacobian and Jdot qd its velocity product:
+
+- the operational space formulation (Khatib 1987; eqs. 44-45):
+  tau = J^T Lambda (p''* - Jdot qd) + n, Lambda = (J M^-1 J^T)^-1;
+- the hierarchical controller with y = [p; p'], point-mass high-level dynamics and
+  R = I (eq. 53): tau = (J M^-1)^+ (p''* - Jdot qd + J M^-1 n), the form
+  `reachkit.control.hierarchical.HierarchicalLowLevel` computes for any plant;
+  eq. (54) rewrites both with weighted pseudo-inverses, OS = M J_M^+ (p''* - Jdot qd)
+  + n and hierarchical = M J_{M^2}^+ (p''* - Jdot qd) + (J M^-1)^+ (J M^-1) n (the
+  seed prints J qd for Jdot qd in the second line).
+
+Both give the arm the hand acceleration p''* exactly (J qdd + Jdot qd = p''*); OS
+cancels n entirely, the hierarchical law only its part acting on the hand.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+from jax import Array
+
+from ...plants.chain import Chain
+from ..hierarchical.redundancy import weighted_pseudo_inverse
+
+
+def _hand_terms(chain: Chain, q: Array, qd: Array) -> tuple[Array, Array, Array, Array]:
+    """(J (m, n), M (n, n), Jdot qd (m,), n(q, qd) (n,))."""
+    return (
+        chain.output_jacobian(q),
+        chain.mass_matrix(q),
+        chain.output_jdot_qdot(q, qd),
+        chain.bias(q, qd),
+    )
+
+
+def operational_space_torque(chain: Chain, q, qd, pdd) -> Array:
+    """Eq. (45): tau (n,) [N m] = J^T Lambda (p''* - Jdot qd) + n for the desired hand
+    acceleration pdd (m,) [m/s^2] at q, qd (n,)."""
+    J, M, jdot_qd, bias = _hand_terms(chain, q, qd)
+    m_inv_jt = jnp.linalg.solve(M, J.T)
+    force = jnp.linalg.solve(J @ m_inv_jt, pdd - jdot_qd)  # Lambda (p''* - Jdot qd)
+    return J.T @ force + bias
+
+
+def hierarchical_torque(chain: Chain, q, qd, pdd) -> Array:
+    """Eq. (53): tau (n,) [N m] = (J M^-1)^+ (p''* - Jdot qd + J M^-1 n) for the desired
+    hand acceleration pdd (m,) [m/s^2]: the hierarchical low level of y = [p; p'] with
+    point-mass dynamics (eq. 51) and R = I."""
+    J, M, jdot_qd, bias = _hand_terms(chain, q, qd)
+    jm = jnp.linalg.solve(M.T, J.T).T  # J M^-1
+    return weighted_pseudo_inverse(jm, jnp.eye(chain.nq)) @ (pdd - jdot_qd + jm @ bias)
+
+
+def eq54_forms(chain: Chain, q, qd, pdd) -> tuple[Array, Array]:
+    """Eq. (54)'s weighted-pseudo-inverse forms (operational space, hierarchical) of the
+    two torques, to check the identities (J M^-1)^+ = M J_{M^2}^+ and J^T Lambda =
+    M J_M^+ against eqs. (45) and (53)."""
+    J, M, jdot_qd, bias = _hand_terms(chain, q, qd)
+    jm = jnp.linalg.solve(M.T, J.T).T
+    accel = pdd - jdot_qd
+    os_form = M @ weighted_pseudo_inverse(J, M) @ accel + bias
+    hierarchical = M @ weighted_pseudo_inverse(J, M @ M) @ accel
+    hierarchical = hierarchical + weighted_pseudo_inverse(jm, jnp.eye(chain.nq)) @ (jm @ bias)
+    return os_form, hierarchical
