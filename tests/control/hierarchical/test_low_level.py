@@ -18,6 +18,7 @@ from reachkit.control.hierarchical import (
     point_mass_dynamics,
     velocity_command_dynamics,
 )
+from reachkit.plants import LinearPlant
 
 EPS = np.finfo(float).eps
 
@@ -176,10 +177,70 @@ def test_validation(arm):
     with pytest.raises(ValueError, match="prediction must be None or a step > 0"):
         HierarchicalLowLevel(arm, h, dyn, np.eye(3), prediction=0.0)
     with pytest.raises(ValueError, match="solver must be one of"):
-        HierarchicalLowLevel(arm, h, dyn, np.eye(3), solver="qp")
+        HierarchicalLowLevel(arm, h, dyn, np.eye(3), solver="newton")
     with pytest.raises(TypeError, match="dynamics must be an AbstractHighLevelDynamics"):
         HierarchicalLowLevel(arm, h, "point mass", np.eye(3))
     with pytest.raises(TypeError, match="plant must be an AbstractPlant"):
         HierarchicalLowLevel("arm", h, dyn, np.eye(3))
     with pytest.raises(ValueError, match="dim must be a positive integer"):
         point_mass_dynamics(0)
+
+
+def pulling_plant(lower=0.0, upper=1.0):
+    """x' = B u: a 2-D point pulled by four one-sided actuators 0 <= u <= 1 (as muscles)."""
+    B = np.array([[1.0, -1.0, 0.5, -0.5], [0.0, 0.3, 1.0, -1.0]])
+    return LinearPlant(np.zeros((2, 2)), B, u_min=lower, u_max=upper)
+
+
+def test_qp_low_level_respects_the_bounds_and_the_constraint():
+    """solver "qp": eq. (7) with 0 <= u <= 1. Where the least-cost solution of eq. (11)
+    has negative entries the QP clamps them and still meets B u = v; with loose bounds
+    it is eq. (11)."""
+    v = jnp.array([0.4, 0.9])
+    bounded = HierarchicalLowLevel(
+        pulling_plant(), lambda x: x, velocity_command_dynamics(2), np.eye(4), solver="qp"
+    )
+    loose = HierarchicalLowLevel(
+        pulling_plant(-10.0, 10.0), lambda x: x, velocity_command_dynamics(2), np.eye(4)
+    )
+    x = jnp.zeros(2)
+    unbounded = loose.control(v, x)
+    assert float(unbounded.min()) < 0  # the bounds act
+    solution = bounded.qp(v, x)
+    assert bool(solution.converged)
+    u = solution.u
+    assert float(u.min()) >= 0.0 and float(u.max()) <= 1.0
+    np.testing.assert_allclose(pulling_plant().B @ u, v, rtol=0, atol=1e-12)
+    looser = HierarchicalLowLevel(
+        pulling_plant(-10.0, 10.0),
+        lambda x: x,
+        velocity_command_dynamics(2),
+        np.eye(4),
+        solver="qp",
+    )
+    np.testing.assert_allclose(looser.control(v, x), unbounded, rtol=0, atol=1e-12)
+
+
+def test_qp_warm_start_in_a_cascade_gives_the_cold_solutions():
+    """In a hierarchy the "qp" low level warm-starts each step from the last active set;
+    the controls equal the cold-started QP's at the same states."""
+    from reachkit.control import hierarchy
+    from reachkit.control.hierarchical import LQHighLevel
+    from reachkit.sim import Task, simulate
+
+    plant = pulling_plant()
+    dynamics = velocity_command_dynamics(2)
+    low = HierarchicalLowLevel(plant, lambda x: x, dynamics, np.eye(4), solver="qp")
+    high = LQHighLevel(dynamics, 1e-3 * np.eye(2), dt=0.01, horizon=30)
+    run = eqx.filter_jit(
+        lambda c: simulate(plant, c, jnp.zeros(2), Task.reach(jnp.array([0.3, 0.4]), 0.3), 0.01, 30)
+    )
+    trajectory = run(hierarchy(high, low))
+    assert float(trajectory.controls.min()) >= 0.0
+    state = high.init(jnp.zeros(2), Task.reach(jnp.array([0.3, 0.4]), 0.3))
+    commands = []
+    for x in trajectory.states[:-1]:
+        v, state = high.reference(state, x, 0.0)
+        commands.append(v)
+    cold = jax.jit(jax.vmap(low.control))(jnp.stack(commands), trajectory.states[:-1])
+    np.testing.assert_allclose(trajectory.controls, cold, rtol=0, atol=1e-10)

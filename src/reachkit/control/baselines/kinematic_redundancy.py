@@ -28,6 +28,7 @@ import jax.numpy as jnp
 from jax import Array
 
 from ...plants.chain import Chain
+from .operational_space import HandTerms, hand_terms
 
 #: The kinematic methods by name.
 METHODS = ("moore_penrose", "dynamically_consistent", "impedance", "damped_least_squares")
@@ -58,15 +59,20 @@ def kinematic_weight(chain: Chain, q, method: str, rest=None) -> Array:
     raise ValueError(f"{method!r} is not a weighted method of eq. (55); one of {METHODS[:3]}")
 
 
-def joint_velocity(chain: Chain, q, hand_velocity, method: str, *, rest=None, damping=DAMPING):
+def joint_velocity(
+    chain: Chain, q, hand_velocity, method: str, *, rest=None, damping=DAMPING, terms=None
+):
     """qd* (n,) [rad/s] for the desired hand velocity (m,) [m/s]: J_W^+ p'* (eq. 55) by
     solves (W need not be symmetric: the impedance weight is not in general), or damped
-    least squares."""
-    J = chain.output_jacobian(q)
+    least squares (terms: `hand_terms` if at hand)."""
+    J = chain.output_jacobian(q) if terms is None else terms.J
     if method == "damped_least_squares":
         gram = J @ J.T + damping**2 * jnp.eye(J.shape[0])
         return J.T @ jnp.linalg.solve(gram, hand_velocity)
-    W = kinematic_weight(chain, q, method, rest)
+    if method == "dynamically_consistent" and terms is not None:
+        W = terms.M
+    else:
+        W = kinematic_weight(chain, q, method, rest)
     w_inv_jt = jnp.linalg.solve(W, J.T)
     return w_inv_jt @ jnp.linalg.solve(J @ w_inv_jt, hand_velocity)
 
@@ -82,14 +88,16 @@ def kinematic_torque(
     compensated: bool = True,
     rest=None,
     damping: float = DAMPING,
+    terms: HandTerms | None = None,
 ) -> Array:
     """Section 5.1's torque tau (n,) [N m] for the desired hand acceleration pdd (m,)
     [m/s^2] by a kinematic method (module docstring), looking dt [s] ahead; literal
-    (compensated False) or with Jdot qd corrected."""
+    (compensated False) or with Jdot qd corrected. The inverse dynamics of eq. (43),
+    M qdd* + n (terms: `hand_terms` if at hand)."""
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
-    J = chain.output_jacobian(q)
-    correction = chain.output_jdot_qdot(q, qd) if compensated else 0.0
-    ahead = J @ qd + dt * (pdd - correction)
-    qdd = (joint_velocity(chain, q, ahead, method, rest=rest, damping=damping) - qd) / dt
-    return chain.inverse_dynamics(q, qd, qdd)
+    terms = hand_terms(chain, q, qd) if terms is None else terms
+    correction = terms.jdot_qd if compensated else 0.0
+    ahead = terms.J @ qd + dt * (pdd - correction)
+    velocity = joint_velocity(chain, q, ahead, method, rest=rest, damping=damping, terms=terms)
+    return terms.M @ ((velocity - qd) / dt) + terms.bias

@@ -19,6 +19,8 @@ cancels n entirely, the hierarchical law only its part acting on the hand.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import jax.numpy as jnp
 from jax import Array
 
@@ -26,9 +28,20 @@ from ...plants.chain import Chain
 from ..hierarchical.redundancy import weighted_pseudo_inverse
 
 
-def _hand_terms(chain: Chain, q: Array, qd: Array) -> tuple[Array, Array, Array, Array]:
-    """(J (m, n), M (n, n), Jdot qd (m,), n(q, qd) (n,))."""
-    return (
+class HandTerms(NamedTuple):
+    """The dynamics a hand-acceleration method needs at (q, qd): J (m, n), M (n, n),
+    Jdot qd (m,), the bias n(q, qd) (n,) (eq. 43)."""
+
+    J: Array
+    M: Array
+    jdot_qd: Array
+    bias: Array
+
+
+def hand_terms(chain: Chain, q, qd) -> HandTerms:
+    """`HandTerms` of `chain` at q, qd (n,): computed once where several methods (or the
+    forward dynamics of their torques, `hand_acceleration`) share them."""
+    return HandTerms(
         chain.output_jacobian(q),
         chain.mass_matrix(q),
         chain.output_jdot_qdot(q, qd),
@@ -36,20 +49,27 @@ def _hand_terms(chain: Chain, q: Array, qd: Array) -> tuple[Array, Array, Array,
     )
 
 
-def operational_space_torque(chain: Chain, q, qd, pdd) -> Array:
+def hand_acceleration(terms: HandTerms, tau) -> Array:
+    """p'' = J M^-1 (tau - n) + Jdot qd (m,) [m/s^2] of the arm under tau (n,) (or a stack
+    (k, n) -> (k, m)): the forward dynamics of eq. (43) seen at the hand."""
+    qdd = jnp.linalg.solve(terms.M, (jnp.atleast_2d(tau) - terms.bias).T).T
+    return (qdd @ terms.J.T + terms.jdot_qd).reshape(jnp.shape(tau)[:-1] + (-1,))
+
+
+def operational_space_torque(chain: Chain, q, qd, pdd, terms: HandTerms | None = None) -> Array:
     """Eq. (45): tau (n,) [N m] = J^T Lambda (p''* - Jdot qd) + n for the desired hand
-    acceleration pdd (m,) [m/s^2] at q, qd (n,)."""
-    J, M, jdot_qd, bias = _hand_terms(chain, q, qd)
+    acceleration pdd (m,) [m/s^2] at q, qd (n,) (terms: `hand_terms` if at hand)."""
+    J, M, jdot_qd, bias = hand_terms(chain, q, qd) if terms is None else terms
     m_inv_jt = jnp.linalg.solve(M, J.T)
     force = jnp.linalg.solve(J @ m_inv_jt, pdd - jdot_qd)  # Lambda (p''* - Jdot qd)
     return J.T @ force + bias
 
 
-def hierarchical_torque(chain: Chain, q, qd, pdd) -> Array:
+def hierarchical_torque(chain: Chain, q, qd, pdd, terms: HandTerms | None = None) -> Array:
     """Eq. (53): tau (n,) [N m] = (J M^-1)^+ (p''* - Jdot qd + J M^-1 n) for the desired
     hand acceleration pdd (m,) [m/s^2]: the hierarchical low level of y = [p; p'] with
-    point-mass dynamics (eq. 51) and R = I."""
-    J, M, jdot_qd, bias = _hand_terms(chain, q, qd)
+    point-mass dynamics (eq. 51) and R = I (terms: `hand_terms` if at hand)."""
+    J, M, jdot_qd, bias = hand_terms(chain, q, qd) if terms is None else terms
     jm = jnp.linalg.solve(M.T, J.T).T  # J M^-1
     return weighted_pseudo_inverse(jm, jnp.eye(chain.nq)) @ (pdd - jdot_qd + jm @ bias)
 
@@ -58,7 +78,7 @@ def eq54_forms(chain: Chain, q, qd, pdd) -> tuple[Array, Array]:
     """Eq. (54)'s weighted-pseudo-inverse forms (operational space, hierarchical) of the
     two torques, to check the identities (J M^-1)^+ = M J_{M^2}^+ and J^T Lambda =
     M J_M^+ against eqs. (45) and (53)."""
-    J, M, jdot_qd, bias = _hand_terms(chain, q, qd)
+    J, M, jdot_qd, bias = hand_terms(chain, q, qd)
     jm = jnp.linalg.solve(M.T, J.T).T
     accel = pdd - jdot_qd
     os_form = M @ weighted_pseudo_inverse(J, M) @ accel + bias

@@ -31,7 +31,8 @@ class AbstractLowLevel(AbstractInnerController):
 
     Subclasses give `task_parameters` (h, eq. (3)), `control` (u(v, x)) and the
     command dimension `nv`. The low level is an instantaneous feedback
-    transformation: it has no state of its own.
+    transformation: it has no state of its own (a subclass may keep one across steps,
+    e.g. a QP's last active set to warm-start from, by overriding `init` and `track`).
     """
 
     @property

@@ -19,6 +19,8 @@ from .low_level import HierarchicalLowLevel as HierarchicalLowLevel
 from .low_level import LinearHighLevelDynamics as LinearHighLevelDynamics
 from .low_level import point_mass_dynamics as point_mass_dynamics
 from .low_level import velocity_command_dynamics as velocity_command_dynamics
+from .qp import QPSolution as QPSolution
+from .qp import box_qp_with_equality as box_qp_with_equality
 from .redundancy import least_cost_control as least_cost_control
 from .redundancy import mixed_cost_control as mixed_cost_control
 from .redundancy import null_space_basis as null_space_basis

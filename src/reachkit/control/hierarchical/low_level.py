@@ -30,10 +30,11 @@ from ..._validate import check_finite, check_shape, check_symmetric_positive_def
 from ...plants._plant import AbstractPlant
 from ..compose.hierarchy import AbstractLowLevel
 from .compatibility import METHODS, predictive_dynamics
+from .qp import QPSolution, box_qp_with_equality
 from .redundancy import least_cost_control, mixed_cost_control
 
 #: The low level's ways of solving eq. (7) (`HierarchicalLowLevel.solver`).
-SOLVERS = ("constrained", "mixed")
+SOLVERS = ("constrained", "mixed", "qp")
 
 
 class AbstractHighLevelDynamics(eqx.Module):
@@ -120,8 +121,11 @@ class HierarchicalLowLevel(AbstractLowLevel):
     prediction: None (instantaneous a, B) or the step [s] of the predictive a~, B~
     (eq. 27) with `method` ("exact", "implicit" or a number of Euler sub-steps);
     implicit: the implicit method's constraint H B u = G v (eq. 37); solver:
-    "constrained" (eqs. 11/14; c in the range of H B) or "mixed" (eq. 15 with
-    `weights` (lambda_1, lambda_2), the plant's control bounds as c(u)).
+    "constrained" (eqs. 11/14; c in the range of H B), "mixed" (eq. 15 with `weights`
+    (lambda_1, lambda_2), the plant's control bounds as c(u)) or "qp" (eq. 7 with the
+    plant's bounds as inequality constraints, `box_qp_with_equality`; in a cascade the
+    low level then keeps the last active set and warm-starts the next step's QP from
+    it, as section 3.1 suggests).
     """
 
     plant: AbstractPlant
@@ -191,15 +195,53 @@ class HierarchicalLowLevel(AbstractLowLevel):
         c = command if self.implicit else self.dynamics.f(y) + command - H @ a
         return H @ B, c
 
+    def _linear_term(self, x: Array) -> Array | None:
+        """d = B^T grad g(x), the u-dependent part of eq. (12), or None."""
+        if self.potential is None:
+            return None
+        _, B = self.plant_dynamics(x)
+        return B.T @ jax.grad(self.potential)(x)
+
+    def qp(self, v: Array, x: Array, active: tuple[Array, Array] | None = None) -> QPSolution:
+        """Eq. (7) with the plant's bounds lower <= u <= upper, as a QP; active: the
+        (at_lower, at_upper) masks (nu,) of a previous solution to warm-start from."""
+        X, c = self.constraint(v, x)
+        d = self._linear_term(x)
+        d = jnp.zeros(self.plant.nu) if d is None else d
+        at_lower, at_upper = (None, None) if active is None else active
+        return box_qp_with_equality(
+            self.R,
+            d,
+            X,
+            c,
+            self.plant.u_min,
+            self.plant.u_max,
+            at_lower=at_lower,
+            at_upper=at_upper,
+        )
+
     def control(self, v: Array, x: Array) -> Array:
         """u(v, x) (nu,) for the command v (nv,) at the plant state x (nx,)."""
+        if self.solver == "qp":
+            return self.qp(v, x).u
         X, c = self.constraint(v, x)
-        d = None
-        if self.potential is not None:
-            _, B = self.plant_dynamics(x)
-            d = B.T @ jax.grad(self.potential)(x)  # the u-dependent part of eq. (12)
+        d = self._linear_term(x)
         if self.solver == "mixed":
             return mixed_cost_control(
                 X, c, self.R, self.weights, d, self.plant.u_min, self.plant.u_max
             )
         return least_cost_control(X, self.R, c, d)
+
+    def init(self, x0: Array, task) -> tuple[Array, Array] | None:
+        """None, or for the "qp" solver the empty active set (at_lower, at_upper)."""
+        if self.solver != "qp":
+            return None
+        empty = jnp.zeros(self.plant.nu, bool)
+        return empty, empty
+
+    def track(self, state, x: Array, t: Array, reference: Array):
+        """u(reference, x); the "qp" solver warm-starts from the last step's active set."""
+        if self.solver != "qp":
+            return self.control(reference, x), state
+        solution = self.qp(reference, x, state)
+        return solution.u, (solution.at_lower, solution.at_upper)
