@@ -165,3 +165,23 @@ def test_composition_sizes_are_validated(arm):
         composition.reaches(arm, "joint", 0)
     with pytest.raises(ValueError, match="steps must be a positive integer"):
         composition.row(arm, "joint", 2, steps=0)
+
+
+# ---------------------------------------------------------------- hierarchical benchmark
+
+
+@pytest.mark.slow
+def test_hierarchical_rows_and_report():
+    """The quick rows are positive and the report prints both tables."""
+    from rich.console import Console
+
+    from reachkit.benchmarks import hierarchical
+
+    rows = hierarchical.measure(quick=True)
+    assert [r.dof for r in rows.fig4] == [2, 3] and all(r.seconds > 0 for r in rows.fig4)
+    assert [r.batch for r in rows.steps] == [1, 64]
+    assert all(min(r.constrained, r.qp, r.operational_space) > 0 for r in rows.steps)
+    console = Console(file=io.StringIO(), width=200)
+    hierarchical.report(rows, console)
+    text = console.file.getvalue()
+    assert "tlp-fig4 evaluation" in text and "Panda" in text and "nan" not in text.lower()

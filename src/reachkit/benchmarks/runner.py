@@ -10,7 +10,7 @@ from rich.table import Table
 
 import reachkit  # noqa: F401  (float64)
 
-from . import composition, dynamics, ilqg, lqr, multiref, primitives
+from . import composition, dynamics, hierarchical, ilqg, lqr, multiref, primitives
 
 
 def _us(seconds: float) -> str:
@@ -265,4 +265,5 @@ def main(argv: list[str] | None = None) -> int:
     report_multiref(multiref.measure(quick=args.quick), console)
     lqr.report(lqr.measure(quick=args.quick), console)
     ilqg.report(ilqg.measure(quick=args.quick), console)
+    hierarchical.report(hierarchical.measure(quick=args.quick), console)
     return 0

@@ -172,3 +172,17 @@ def test_unknown_method():
     arm = plants.planar_family(3)
     with pytest.raises(ValueError, match="method must be one of"):
         kinematic_torque(arm, jnp.zeros(3), jnp.zeros(3), jnp.zeros(2), "jacobian_transpose")
+
+
+def test_hand_acceleration_from_terms_is_the_forward_dynamics(arm):
+    """`hand_acceleration(hand_terms(q, qd), tau)` = J qdd + Jdot qd with qdd from
+    `Chain.forward_dynamics`, for one torque and for a stack of them."""
+    from reachkit.control.baselines.operational_space import hand_acceleration as at_hand
+    from reachkit.control.baselines.operational_space import hand_terms
+
+    q, qd, _ = database(arm, 1, seed=5)
+    taus = jnp.asarray(np.random.default_rng(5).normal(size=(3, 4)))
+    terms = hand_terms(arm, q[0], qd[0])
+    expected = jnp.stack([hand_acceleration(arm, q[0], qd[0], tau) for tau in taus])
+    np.testing.assert_allclose(at_hand(terms, taus), expected, rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(at_hand(terms, taus[0]), expected[0], rtol=1e-10, atol=1e-10)

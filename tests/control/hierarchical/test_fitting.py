@@ -129,3 +129,29 @@ def test_validation():
         least_squares_fit(np.full((4, 2), np.nan), np.ones(4))
     with pytest.raises(TypeError, match="plant must be an AbstractPlant"):
         passive_mismatch("arm", lambda x: x, jnp.zeros(2))
+
+
+def test_fitted_second_order_model_becomes_high_level_dynamics():
+    """Eq. (58) fitted with phi(y) = [y, 1] (an affine passive term, as gravity), then
+    `second_order_dynamics`: y' = [p'; F y + f0 + G v] equals the generating model."""
+    from reachkit.control.hierarchical import second_order_dynamics
+
+    rng = np.random.default_rng(5)
+    F, G, f0 = rng.normal(size=(2, 4)), rng.normal(size=(2, 2)), rng.normal(size=2)
+    ys, commands = rng.normal(size=(100, 4)), rng.normal(size=(100, 2))
+    accelerations = ys @ F.T + f0 + commands @ G.T
+    model = fit_dynamics(
+        ys, commands, accelerations, passive_basis=lambda y: jnp.concatenate([y, jnp.ones(1)])
+    )
+    dynamics = second_order_dynamics(model.passive[:4].T, model.command[0], model.passive[4])
+    y, v = jnp.asarray(ys[0]), jnp.asarray(commands[0])
+    rate = dynamics.f(y) + dynamics.G(y) @ v
+    np.testing.assert_allclose(rate[:2], ys[0][2:], atol=1e-12)
+    np.testing.assert_allclose(rate[2:], accelerations[0], atol=1e-12)
+    np.testing.assert_allclose(second_order_dynamics(np.zeros((2, 4)), np.eye(2)).F, point_mass_F())
+
+
+def point_mass_F():
+    from reachkit.control.hierarchical import point_mass_dynamics
+
+    return point_mass_dynamics(2).F

@@ -42,7 +42,7 @@ def impedance_weight(chain: Chain, q, rest) -> Array:
     """W(q) = I - d/dq (J(q)^T f) of eq. (56), f = (J^T)^+ (q0 - q) held fixed (module
     docstring); q, rest (n,) [rad]."""
     J = chain.output_jacobian(q)
-    force = jnp.linalg.lstsq(J.T, rest - q)[0]  # (J^T)^+ (q0 - q)
+    force = jnp.linalg.solve(J @ J.T, J @ (rest - q))  # (J^T)^+ (q0 - q), J of full rank
     stiffness = jax.jacfwd(lambda p: chain.output_jacobian(p).T @ force)(q)
     return jnp.eye(chain.nq) - stiffness
 

@@ -18,6 +18,7 @@ from .low_level import AbstractHighLevelDynamics as AbstractHighLevelDynamics
 from .low_level import HierarchicalLowLevel as HierarchicalLowLevel
 from .low_level import LinearHighLevelDynamics as LinearHighLevelDynamics
 from .low_level import point_mass_dynamics as point_mass_dynamics
+from .low_level import second_order_dynamics as second_order_dynamics
 from .low_level import velocity_command_dynamics as velocity_command_dynamics
 from .qp import QPSolution as QPSolution
 from .qp import box_qp_with_equality as box_qp_with_equality

@@ -99,6 +99,24 @@ def point_mass_dynamics(dim: int) -> LinearHighLevelDynamics:
     return LinearHighLevelDynamics(np.block([[zero, eye], [zero, zero]]), np.vstack([zero, eye]))
 
 
+def second_order_dynamics(F, G, f0=None) -> LinearHighLevelDynamics:
+    """Eq. (58)'s model as high-level dynamics: y = [p; p'] (2 m), p'' = F y + f0 + G v
+    with F (m, 2 m), G (m, nv), f0 (m,) (zero by default), i.e. y' = [p'; F y + f0 + G v].
+    F = [0, 0] and G = I is the point mass of eq. (51)."""
+    F, G = np.asarray(F, float), np.asarray(G, float)
+    if F.ndim != 2 or F.shape[1] != 2 * F.shape[0]:
+        raise ValueError(f"F must have shape (m, 2 m), got {F.shape}")
+    m = F.shape[0]
+    check_shape("G", G, (m, None))
+    f0 = np.zeros(m) if f0 is None else np.asarray(f0, float)
+    upper = np.concatenate([np.zeros((m, m)), np.eye(m)], 1)
+    return LinearHighLevelDynamics(
+        np.concatenate([upper, F]),
+        np.concatenate([np.zeros_like(G), G]),
+        np.concatenate([np.zeros(m), f0]),
+    )
+
+
 def velocity_command_dynamics(dim: int) -> LinearHighLevelDynamics:
     """Section 4.3: y = p (dim), f = 0, G = I: p' = v."""
     _check_dim(dim)

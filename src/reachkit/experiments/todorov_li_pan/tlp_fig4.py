@@ -106,9 +106,7 @@ def evaluate(chain: Chain, q, qd, pdd, eps) -> dict[str, jax.Array]:
     stacked = jnp.stack([taus[name] for name in names])
     clean = hand_acceleration(terms, stacked)
     noisy = hand_acceleration(terms, stacked * (1 + NOISE * eps))
-    jm = jnp.linalg.solve(terms.M.T, terms.J.T).T
-    allowance = ROUND_OFF * jnp.finfo(jnp.float64).eps * jnp.linalg.cond(jm) ** 2
-    out = {"allowance": allowance * jnp.linalg.cond(terms.M) * jnp.linalg.norm(pdd)}
+    out = {"allowance": allowance(terms, pdd)}
     misses = jnp.linalg.norm(clean - pdd, axis=-1)
     for i, name in enumerate(names):
         out[f"{name}/energy"] = stacked[i] @ stacked[i]
@@ -120,9 +118,26 @@ def evaluate(chain: Chain, q, qd, pdd, eps) -> dict[str, jax.Array]:
     return out
 
 
+def allowance(terms: HandTerms, pdd) -> jax.Array:
+    """ROUND_OFF eps cond(J M^-1)^2 cond(M) |p''*| [m/s^2], the conditions from the
+    eigenvalues of the SPD matrices (J M^-1)(J M^-1)^T and M (`eigvalsh`: LAPACK's SVD
+    was seen to hang in a batch of thousands, intermittently)."""
+    jm = jnp.linalg.solve(terms.M.T, terms.J.T).T
+    gram = jnp.linalg.eigvalsh(jm @ jm.T)  # cond(J M^-1)^2 = cond of the Gram
+    inertia = jnp.linalg.eigvalsh(terms.M)
+    cond = (gram[-1] / gram[0]) * (inertia[-1] / inertia[0])
+    return ROUND_OFF * jnp.finfo(jnp.float64).eps * cond * jnp.linalg.norm(pdd)
+
+
 @jax.jit
 def _evaluate_batch(chain, q, qd, pdd, eps):
-    return jax.vmap(lambda *a: evaluate(chain, *a))(q, qd, pdd, eps)
+    """`evaluate` over the database, one state after another (`lax.map`), not vmapped:
+    under vmap the methods' small solves become batched LAPACK calls, and jaxlib 0.10's
+    CPU LAPACK kernels split a batch over the XLA thread pool and wait for it from a
+    pool thread; two of them scheduled at once deadlock a 2-core machine's pool
+    (observed here: `ParallelBatchMap` / `BlockingCounter::Wait` in both workers,
+    intermittently, from 5,000 states of the 7-link arm)."""
+    return jax.lax.map(lambda state: evaluate(chain, *state), (q, qd, pdd, eps))
 
 
 @dataclass(frozen=True)
