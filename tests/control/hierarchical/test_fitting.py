@@ -5,6 +5,7 @@ conventions on noisy data, and eq. (35)'s infinitesimal check against the linear
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -115,7 +116,7 @@ def test_a_redundant_arm_violates_eq_35():
         return jnp.concatenate([arm.output(x), arm.output_jacobian(q) @ qd])
 
     x = jnp.array([0.3, 0.8, -0.4, 0.2, -0.1, 0.3])
-    mismatch = np.asarray(passive_mismatch(arm, hand_state, x))
+    mismatch = np.asarray(jax.jit(lambda x: passive_mismatch(arm, hand_state, x))(x))
     assert mismatch.shape == (4, 2)
     assert np.abs(mismatch[2:]).max() > 1e-3  # the acceleration rows
 

@@ -85,21 +85,21 @@ def test_hand_position_needs_the_predictive_dynamics(arm):
     the predictive dynamics of a 10 ms step, H B~ has full rank and u meets eq. (7)
     with a~, B~: H B~ u = v - H a~ (the predicted hand velocity is the command)."""
     x, v = states(arm, 4, seed=1)
-    instantaneous = HierarchicalLowLevel(arm, arm.output, velocity_command_dynamics(2), np.eye(3))
-    X, _ = constraint(instantaneous, v, x)
-    assert float(jnp.abs(X).max()) == 0.0
+    H_B = jax.jacfwd(arm.output)(x[0]) @ arm.control_matrix(x[0])
+    assert float(jnp.abs(H_B).max()) == 0.0
     low = HierarchicalLowLevel(
         arm, arm.output, velocity_command_dynamics(2), np.eye(3), prediction=0.01
     )
-    X, c = constraint(low, v, x)
-    assert all(np.linalg.matrix_rank(np.asarray(one)) == 2 for one in X)
-    u = control(low, v, x)
 
-    def predicted_velocity(x, u):
+    def one(v, x):  # one compilation for the constraint, u and the predicted velocity
+        X, _ = low.constraint(v, x)
+        u = low.control(v, x)
         a_tilde, b_tilde = low.plant_dynamics(x)
-        return jax.jacfwd(arm.output)(x) @ (a_tilde + b_tilde @ u)
+        return X, jax.jacfwd(arm.output)(x) @ (a_tilde + b_tilde @ u)
 
-    np.testing.assert_allclose(jax.jit(jax.vmap(predicted_velocity))(x, u), v, atol=1e-9)
+    X, predicted = jax.jit(jax.vmap(one))(v, x)
+    assert all(np.linalg.matrix_rank(np.asarray(rows)) == 2 for rows in X)
+    np.testing.assert_allclose(predicted, v, rtol=0, atol=1e-9)
 
 
 def test_point_mass_velocity_command_moves_the_predicted_position():
