@@ -186,3 +186,42 @@ def test_hand_acceleration_from_terms_is_the_forward_dynamics(arm):
     expected = jnp.stack([hand_acceleration(arm, q[0], qd[0], tau) for tau in taus])
     np.testing.assert_allclose(at_hand(terms, taus), expected, rtol=1e-10, atol=1e-10)
     np.testing.assert_allclose(at_hand(terms, taus[0]), expected[0], rtol=1e-10, atol=1e-10)
+
+
+def test_damped_least_squares_minimizes_its_penalized_cost(arm):
+    """qd* = J^T (J J^T + lambda^2 I)^-1 p'* is the minimizer of |J qd - p'*|^2 +
+    lambda^2 |qd|^2 (its gradient J^T (J qd - p'*) + lambda^2 qd vanishes), and tends to
+    Moore-Penrose as lambda -> 0 (the gap falls as lambda^2)."""
+    q, _, pdd = database(arm, 1, seed=6)
+    J = np.asarray(arm.output_jacobian(q[0]))
+    for damping in (0.1, 0.01):
+        v = np.asarray(joint_velocity(arm, q[0], pdd[0], "damped_least_squares", damping=damping))
+        gradient = J.T @ (J @ v - np.asarray(pdd[0])) + damping**2 * v
+        np.testing.assert_allclose(gradient, 0, atol=1e-10 * np.abs(J.T @ np.asarray(pdd[0])).max())
+    gaps = [
+        np.abs(
+            np.asarray(joint_velocity(arm, q[0], pdd[0], "damped_least_squares", damping=d))
+            - np.asarray(joint_velocity(arm, q[0], pdd[0], "moore_penrose"))
+        ).max()
+        for d in (1e-2, 1e-3)
+    ]
+    np.testing.assert_allclose(gaps[1] / gaps[0], 1e-2, rtol=0.05)
+
+
+def test_impedance_weight_is_the_joint_stiffness(arm):
+    """Away from rest, W = I - d(J^T f)/dq with f held: symmetric (J^T f is the gradient
+    of f . k(q)), and its derivative term equals central differences of J(q)^T f."""
+    rest = jnp.zeros(4)
+    q = jnp.array([0.3, -0.5, 0.8, 0.2])
+    W = np.asarray(impedance_weight(arm, q, rest))
+    np.testing.assert_allclose(W, W.T, atol=1e-12)
+    J = arm.output_jacobian(q)
+    force = jnp.linalg.solve(J @ J.T, J @ (rest - q))
+    h = 1e-6
+    columns = [
+        (arm.output_jacobian(q + h * e).T @ force - arm.output_jacobian(q - h * e).T @ force)
+        / (2 * h)
+        for e in jnp.eye(4)
+    ]
+    # central differences: O(h^2) truncation plus eps / h round-off
+    np.testing.assert_allclose(np.eye(4) - W, np.stack(columns, 1), atol=1e-8)

@@ -69,8 +69,7 @@ def test_invertible_x_matches_scipy_expm(seed, k, scale):
     |X| of order one, the predictive step's range (X = dt A, dt A << 1 for the arms at
     millisecond steps). Beyond it `jax.scipy.linalg.expm` is less accurate than this
     bound: its scaling leaves the Pade approximant outside its backward-stable range
-    (`reachkit.control.optimal.lq`), e.g. a relative error of 1.2e-10 at X = 7.8 (1 x
-    1), found by this test with scale up to 3."""
+    (`reachkit.control.optimal.lq`), as this test found with scales up to 3."""
     X = random_matrix(seed, k, scale)
     reference = np.linalg.solve(X.T, (scipy.linalg.expm(X) - np.eye(k)).T).T
     bound = 256 * EPS * np.linalg.cond(X) * np.abs(reference).max()

@@ -134,9 +134,8 @@ def _evaluate_batch(chain, q, qd, pdd, eps):
     """`evaluate` over the database, one state after another (`lax.map`), not vmapped:
     under vmap the methods' small solves become batched LAPACK calls, and jaxlib 0.10's
     CPU LAPACK kernels split a batch over the XLA thread pool and wait for it from a
-    pool thread; two of them scheduled at once deadlock a 2-core machine's pool
-    (observed here: `ParallelBatchMap` / `BlockingCounter::Wait` in both workers,
-    intermittently, from 5,000 states of the 7-link arm)."""
+    pool thread; two of them scheduled at once can deadlock a 2-core machine's pool
+    (both workers in `ParallelBatchMap` / `BlockingCounter::Wait`, intermittently)."""
     return jax.lax.map(lambda state: evaluate(chain, *state), (q, qd, pdd, eps))
 
 
