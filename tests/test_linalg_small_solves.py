@@ -16,6 +16,7 @@ from reachkit._linalg import (
     cholesky_lower,
     cholesky_solve,
     right_inverse_apply,
+    semidefinite_solve,
     spd_solve,
 )
 
@@ -29,6 +30,7 @@ solve_vmapped = jax.jit(jax.vmap(jax.vmap(spd_solve)))
 right_inverse = jax.jit(right_inverse_apply)
 factor = jax.jit(cholesky_lower)
 factor_solve = jax.jit(cholesky_solve)
+semidefinite = jax.jit(jax.vmap(semidefinite_solve))
 
 seeds = st.integers(0, 2**32 - 1)
 
@@ -194,3 +196,33 @@ def test_right_inverse_is_finite_and_damped_where_j_loses_rank(seed):
     assert np.all(np.isfinite(x))
     delta = 4 * EPS * np.trace(jac @ jac.T)
     assert np.linalg.norm(x) <= 2 * np.linalg.norm(rhs) / (2 * np.sqrt(delta))
+
+
+@settings(max_examples=20, deadline=None)
+@given(seeds, st.integers(1, UNROLL_MAX), st.data())
+def test_semidefinite_solve_solves_consistent_rank_deficient_systems(seed, k, data):
+    """A = X X^T of rank r <= k (X (k, r) of full column rank) and b = A z in its range:
+    the result solves A y = b to the round-off of a Cholesky solve of the rank-r part
+    (c k eps cond_r(A) |A| |y|), and X^T y equals X^T of NumPy's least-squares solution
+    (unique for consistent b). Exactly zero rows (rank-deficient by construction with a
+    zero row of X) are dropped exactly."""
+    rank = data.draw(st.integers(0, k))
+    rng = np.random.default_rng(seed)
+    X = rng.standard_normal((3, k, rank))
+    X[:, rng.integers(k)] = 0.0  # an identically satisfied row
+    A = X @ np.swapaxes(X, -1, -2)
+    b = A @ rng.standard_normal((3, k, 1))
+    y = np.asarray(semidefinite(A, b[..., 0]))
+    for Ai, Xi, bi, yi in zip(A, X, b[..., 0], y, strict=True):
+        reference = np.linalg.lstsq(Ai, bi, rcond=None)[0]
+        singular = np.linalg.svd(Ai, compute_uv=False)
+        positive = singular[singular > k * EPS * max(singular.max(), 1e-300)]
+        cond = positive.max() / positive.min() if positive.size else 1.0
+        size = max(np.abs(yi).max(), np.abs(reference).max(), 1.0)  # y need not be minimal
+        bound = 64 * k * EPS * cond * max(np.abs(Ai).max(), 1e-300) * size
+        np.testing.assert_allclose(Ai @ yi, bi, rtol=0, atol=bound)
+        # |X^T e|^2 = e^T A e <= |e| |A e| for e = y - reference, and |A e| <= 2 k bound
+        gap = np.linalg.norm(yi - reference)
+        np.testing.assert_allclose(
+            Xi.T @ yi, Xi.T @ reference, rtol=0, atol=np.sqrt(gap * 2 * k * bound) + bound
+        )

@@ -164,6 +164,52 @@ def spd_solve(matrix, rhs):
     return jnp.stack(_substitute(_factor_entries(matrix), rows), axis=-1)
 
 
+def semidefinite_solve(matrix, rhs):
+    """A solution y of A y = b for a symmetric positive semidefinite A (..., k, k) and b
+    (..., k) in its range: Cholesky with the pivots at round-off level dropped.
+
+    The factorization is unrolled as `cholesky_lower`'s, but a pivot at or below
+    k eps max_i A_ii (the size of the rounding errors of A's own entries, |E| <= c k
+    eps |A|, and |A|_2 <= k max_i A_ii) counts as zero: its column of L and its
+    entry of y are set to zero, and the rest is solved exactly. For b in the range of
+    A every solution of A y = b gives the same A-weighted quantities (X^T y in
+    `least_cost_control`), so which one is returned does not matter there. Rows of A
+    that vanish exactly (the identically satisfied rows of y = [p; p'] in Todorov-Li-
+    Pan's eq. 7) are dropped exactly.
+
+    Why not `jnp.linalg.lstsq`: its SVD is one LAPACK call per matrix, and jaxlib
+    0.10's batched CPU kernels split a batch over the XLA thread pool and wait for it
+    from a pool thread, which can deadlock a 2-core machine when two are scheduled at
+    once (seen with iLQG on a low level, gdb: `ParallelBatchMap` / `BlockingCounter`).
+    Pure JAX, differentiable away from the rank changes; for k > `UNROLL_MAX` it falls
+    back to `lstsq`."""
+    k = matrix.shape[-1]
+    if k > UNROLL_MAX:
+        return jnp.linalg.lstsq(matrix, rhs)[0]
+    a = [[matrix[..., i, j] for j in range(k)] for i in range(k)]
+    scale = jnp.max(jnp.stack([a[i][i] for i in range(k)]), axis=0)
+    tolerance = k * np.finfo(float).eps * scale
+    factor = [[None] * k for _ in range(k)]
+    inverse = [None] * k  # 1 / L_jj, or 0 for a dropped pivot
+    for j in range(k):
+        pivot = a[j][j] - sum(factor[j][p] ** 2 for p in range(j))
+        kept = pivot > tolerance
+        root = jnp.sqrt(jnp.where(kept, pivot, 1.0))
+        inverse[j] = jnp.where(kept, 1.0 / root, 0.0)
+        factor[j][j] = jnp.where(kept, root, 0.0)
+        for i in range(j + 1, k):
+            dot = sum(factor[i][p] * factor[j][p] for p in range(j))
+            factor[i][j] = (a[i][j] - dot) * inverse[j]
+    rows = [rhs[..., i] for i in range(k)]
+    z = []
+    for i in range(k):
+        z.append((rows[i] - sum(factor[i][p] * z[p] for p in range(i))) * inverse[i])
+    y = [None] * k
+    for i in reversed(range(k)):
+        y[i] = (z[i] - sum(factor[p][i] * y[p] for p in range(i + 1, k))) * inverse[i]
+    return jnp.stack(y, axis=-1)
+
+
 def right_inverse_apply(jacobian, rhs, *, solution: bool = True):
     """J^+ r for J (..., m, n) of full row rank m <= n and r (..., m): the minimum-norm
     solution of J x = r, computed as J^T (J J^T + delta I)^-1 r with the unrolled

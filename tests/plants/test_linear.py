@@ -16,6 +16,11 @@ from reachkit.plants import (
     nori_frezza_arm,
     telescopic_arm,
 )
+from reachkit.plants.models import (
+    TELESCOPIC_CO_CONTRACTION,
+    TELESCOPIC_TRACKING_ERROR,
+    telescopic_equilibrium,
+)
 from reachkit.sim import simulate
 from reachkit.task import Task
 
@@ -154,6 +159,41 @@ def test_telescopic_arm_settles_at_the_spring_equilibrium():
     np.testing.assert_allclose(traj.states[-1], expm(6.0 * A) @ x0, atol=1e-8)
     np.testing.assert_allclose(traj.states[:, 7:], np.tile([1.0, 0.4], (601, 1)), rtol=0)
     np.testing.assert_allclose((expm(100.0 * A) @ x0)[:2], [0.2, 0.2], atol=1e-10)
+
+
+def test_telescopic_arm_energy_balance():
+    """d/dt [(Ed^2 + Hd^2) / 2 + k sum_i (q_i - rest)^2 / 2] = sum_i (a_i - b qd_i) qd_i:
+    the actuators' active and damping power (the springs conserve energy), which tests
+    the force signs without writing Newton's law."""
+    b, k = 3.0, 7.0
+    plant = telescopic_arm(damping=b, stiffness=k)
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        x = rng.normal(size=9)
+        x[7] = 1.0
+        xd = np.asarray(plant.dynamics(x, rng.normal(size=3)))
+        q1, q2, qd1, qd2 = x[:4]
+        qdd1, qdd2 = xd[2:4]
+        lengths = np.array([q1, q2, q1 + q2]) - REST
+        speeds = np.array([qd1, qd2, qd1 + qd2])
+        energy_rate = qd1 * qdd1 + (qd1 + qd2) * (qdd1 + qdd2) + k * lengths @ speeds
+        power = (x[4:7] - b * speeds) @ speeds
+        # round-off of sums of terms of order 1e2 (|A| |x| with k, b, 1/tau of order 10)
+        assert energy_rate == pytest.approx(power, abs=1e3 * np.finfo(float).eps * 1e2)
+
+
+def test_telescopic_co_contraction_moves_nothing_and_the_equilibrium_is_at_rest():
+    """Activations along (1, 1, -1) exert no net force on E or H; the documented
+    equilibrium q1 = q2 = 2 rest / 3 has zero rate, and a target there is the hand."""
+    plant = telescopic_arm()
+    x = np.zeros(9)
+    x[4:7] = TELESCOPIC_CO_CONTRACTION
+    np.testing.assert_allclose(np.asarray(plant.drift(x))[:4], 0.0, atol=1e-14)
+    rest = telescopic_equilibrium(REST, target=0.9)
+    np.testing.assert_allclose(rest[:2], [0.2, 0.2], rtol=1e-15)
+    np.testing.assert_allclose(np.asarray(plant.A) @ rest, 0.0, atol=1e-13)
+    x_hand = telescopic_equilibrium(REST)
+    assert TELESCOPIC_TRACKING_ERROR @ x_hand == pytest.approx(0.0, abs=1e-15)
 
 
 def test_telescopic_arm_is_a_registered_linear_plant():

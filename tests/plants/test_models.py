@@ -275,3 +275,27 @@ def test_pointer_tips_refuse_other_chains():
         plants.pointer_tips(plants.get("double_integrator"), jnp.zeros(3))
     with pytest.raises(ValueError, match="finite"):
         plants.pointer_arm(angle=np.nan)
+
+
+def test_planar_family_with_gravity_pulls_along_minus_y():
+    """g(q) of the 2-link arm in the vertical plane against the closed form
+    g1 = g (m1 c1 cos q1 + m2 (l1 cos q1 + c2 cos(q1 + q2))), g2 = g m2 c2 cos(q1 + q2)
+    (links of 0.5 kg, 0.5 m, centres at 0.25 m), zero in the horizontal plane; the hand
+    state is [p; J qd]."""
+    arm, flat = plants.planar_family(2, gravity=9.81), plants.planar_family(2)
+    rng = np.random.default_rng(3)
+    for q in rng.uniform(-np.pi, np.pi, (4, 2)):
+        c1, c12 = np.cos(q[0]), np.cos(q.sum())
+        expected = 9.81 * np.array(
+            [0.5 * 0.25 * c1 + 0.5 * (0.5 * c1 + 0.25 * c12), 0.5 * 0.25 * c12]
+        )
+        np.testing.assert_allclose(arm.gravity(jnp.asarray(q)), expected, atol=1e-13)
+        np.testing.assert_allclose(flat.gravity(jnp.asarray(q)), 0.0, atol=0)
+    x = jnp.asarray(rng.normal(size=4))
+    np.testing.assert_allclose(
+        arm.hand_state(x),
+        np.concatenate([arm.output(x), arm.output_jacobian(x[:2]) @ x[2:]]),
+        rtol=1e-15,
+    )
+    with pytest.raises(ValueError, match="gravity must be"):
+        plants.planar_family(2, gravity=-1.0)

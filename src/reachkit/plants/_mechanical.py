@@ -103,6 +103,13 @@ class AbstractMechanicalPlant(AbstractPlant):
         """The parameters p in which `inverse_dynamics` is linear (see `regressor`)."""
         raise NotImplementedError(f"{type(self).__name__} has no inertial parameters")
 
+    def hand_state(self, x: Array) -> Array:
+        """y = [p; p'] = [k(q); J(q) qd] (2 ny,): the hand's position and velocity, the task
+        parameters of Todorov-Li-Pan eq. (46) (a bound method is a pytree, so it serves
+        as a hierarchical low level's task map)."""
+        q, qd = split_state(x, self.nq)
+        return jnp.concatenate([self.output(x), self.output_jacobian(q) @ qd])
+
     # ----------------------------------------------------------- operational space
     def hand_mobility(self, q: Array) -> Array:
         """Lambda^-1(q) = J M^-1 J^T (ny, ny): the hand acceleration per unit hand force

@@ -601,17 +601,19 @@ def planar_chain(
     upper=None,
     u_min=None,
     u_max=None,
+    gravity_vector=(0.0, 0.0, 0.0),
     name="planar chain",
 ) -> Chain:
-    """A planar chain of revolute joints about z, moving in the horizontal x-y plane.
+    """A planar chain of revolute joints about z, moving in the x-y plane.
 
     Link i has length `lengths[i]` along its x axis, its centre of mass at
     `coms[i]` metres along it, and `inertias[i]`: either a 3x3 tensor about the
     centre of mass or a scalar I_zz, the only moment that enters planar motion;
     a scalar is completed to the isotropic tensor I_zz * identity (the
     out-of-plane moments never act, but the tensor must be positive definite).
-    At q = 0 the chain lies along +x. No gravity acts in the plane. The task
-    output is the end effector's (x, y).
+    At q = 0 the chain lies along +x. No gravity acts in the plane by default (the
+    horizontal plane); a `gravity_vector` in the plane, e.g. (0, -9.81, 0), makes it a
+    vertical one. The task output is the end effector's (x, y).
     """
     lengths = np.asarray(lengths, dtype=float)
     n = lengths.shape[0] if lengths.ndim == 1 else 0
@@ -634,7 +636,7 @@ def planar_chain(
         np.stack([coms, np.zeros(n), np.zeros(n)], -1),
         inertias,
         tip_translation=[lengths[-1], 0.0, 0.0],
-        gravity_vector=(0.0, 0.0, 0.0),
+        gravity_vector=gravity_vector,
         friction=friction,
         lower=lower,
         upper=upper,

@@ -64,7 +64,7 @@ def _link_scales(name: str, value) -> np.ndarray:
     return scales
 
 
-def planar_family(n: int) -> Chain:
+def planar_family(n: int, gravity: float = 0.0) -> Chain:
     """The planar n-link manipulator of Todorov-Li-Pan section 5.1, n = 2..10.
 
     Equal links of length 1/n m (the end effector is 1 m from the base when the
@@ -76,9 +76,14 @@ def planar_family(n: int) -> Chain:
     gravity acts in it), no friction. The seed used the Robotics Toolbox; its
     figure's configuration is not given, so q = 0 is the straight arm along +x.
     Any n >= 1 is accepted (the benchmarks go to 50).
+
+    gravity [m/s^2] >= 0: the arm moves in a vertical plane instead, with gravity
+    along -y ("downward in the figures", the 2-DOF reaches of section 5.1, Fig. 5).
     """
     if not isinstance(n, int | np.integer) or n < 1:
         raise ValueError(f"planar_family needs a positive integer number of links, got {n!r}")
+    if not (np.ndim(gravity) == 0 and 0 <= float(gravity) < np.inf):
+        raise ValueError(f"gravity must be a finite number >= 0 [m/s^2], got {gravity!r}")
     length, mass = 1.0 / n, 1.0 / n
     radius = np.sqrt(mass / (TLP_DENSITY * np.pi * length))
     axial = mass * radius**2 / 2
@@ -89,7 +94,8 @@ def planar_family(n: int) -> Chain:
         masses=np.full(n, mass),
         coms=np.full(n, length / 2),
         inertias=np.tile(inertia, (n, 1, 1)),
-        name=f"planar_family({n})",
+        name=f"planar_family({n})" if gravity == 0 else f"planar_family({n}, gravity)",
+        gravity_vector=(0.0, -float(gravity), 0.0),
     )
 
 
@@ -247,6 +253,23 @@ def telescopic_skeleton() -> Chain:
         task_axes=(0,),
         name="telescopic_skeleton",
     )
+
+
+#: The tracking error y = q1 + q2 - p* = H x of the telescopic arm (Todorov-Li-Pan eq. 61).
+TELESCOPIC_TRACKING_ERROR = np.array([1.0, 1.0, 0, 0, 0, 0, 0, 0, -1.0])
+#: The activations that exert no net force on E or H (f1 = f2 = -f3): co-contraction, the
+#: telescopic arm's redundant direction of the actuators.
+TELESCOPIC_CO_CONTRACTION = np.array([1.0, 1.0, -1.0])
+
+
+def telescopic_equilibrium(rest_length: float = 0.3, target: float | None = None) -> np.ndarray:
+    """The telescopic arm's state (9,) at rest with u = a = 0: f1 = f2 and f2 + f3 = 0 give
+    q1 = q2 = 2 rest / 3 (actuator 3 spans both segments, so the springs do not all sit
+    at their rest length), qd = 0, the constant 1 and p* = `target` (default: the hand's
+    position, zero tracking error). Valid for any stiffness > 0, damping and tau."""
+    s = 2.0 * float(rest_length) / 3.0
+    target = 2 * s if target is None else float(target)
+    return np.array([s, s, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, target])
 
 
 def telescopic_arm(

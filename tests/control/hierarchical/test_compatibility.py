@@ -85,7 +85,12 @@ def test_defining_identity_holds_for_singular_x(seed, k, rank):
     X = rng.normal(size=(k, rank)) @ rng.normal(size=(rank, k)) / np.sqrt(k)
     T = np.asarray(step(X))
     target = scipy.linalg.expm(X) - np.eye(k)
-    scale = 64 * k * EPS * max(np.abs(target).max(), 1.0) * max(np.abs(X).max(), 1.0)
+    # T is a block of expm([[X, I], [0, 0]]): scaling and squaring takes s squarings,
+    # s = ceil(log2(|block|_1 / theta_13)) (Higham 2005, theta_13 = 5.37), and each can
+    # double the relative error of the Pade approximant.
+    block_norm = max(np.linalg.norm(X, 1), 1.0)
+    squarings = max(0, math.ceil(math.log2(block_norm / 5.37)))
+    scale = 2**squarings * 64 * k * EPS * max(np.abs(target).max(), 1.0) * max(np.abs(X).max(), 1.0)
     np.testing.assert_allclose(T @ X, target, rtol=0, atol=scale)
     np.testing.assert_allclose(X @ T, target, rtol=0, atol=scale)
 

@@ -106,7 +106,7 @@ def test_passive_mismatch_is_h_a_n_for_linear_plants():
 
 
 def test_a_redundant_arm_violates_eq_35():
-    """y = [p; p'] on the 3-link arm with gravity: the hand's passive acceleration
+    """y = [p; p'] on the 3-link arm: the hand's passive acceleration
     changes within the level set (postures and velocities with the same hand state),
     so no exact f(y) exists and the adapted model is only a fit."""
     arm = plants.planar_family(3)
@@ -156,3 +156,78 @@ def point_mass_F():
     from reachkit.control.hierarchical import point_mass_dynamics
 
     return point_mass_dynamics(2).F
+
+
+def test_basis_dynamics_is_the_fitted_model_on_the_low_level():
+    """`BasisDynamics` of a fit with a nonlinear command basis psi(y) = [1, y_0] gives
+    f(y) = Theta^T phi(y) and G(y) = Gamma_0 + y_0 Gamma_1 (first-order), and with the
+    linear basis and `second_order` it is `second_order_dynamics(Theta^T, Gamma)`."""
+    from reachkit.control.hierarchical import second_order_dynamics
+    from reachkit.control.hierarchical.fitting import BasisDynamics
+
+    rng = np.random.default_rng(8)
+    theta, gammas = rng.normal(size=(3, 2)), rng.normal(size=(2, 2, 2))
+    ys, commands = rng.normal(size=(300, 2)), rng.normal(size=(300, 2))
+
+    def phi(y):
+        return jnp.concatenate([jnp.ones(1), y])
+
+    def psi(y):
+        return jnp.stack([1.0, y[0]])
+
+    rates = np.asarray(jax.vmap(phi)(ys)) @ theta
+    rates += np.einsum("rv,bv->br", gammas[0], commands)
+    rates += ys[:, :1] * np.einsum("rv,bv->br", gammas[1], commands)
+    dynamics = BasisDynamics(fit_dynamics(ys, commands, rates, phi, psi), phi, psi)
+    y = jnp.asarray(ys[3])
+    np.testing.assert_allclose(dynamics.f(y), theta.T @ np.asarray(phi(y)), atol=1e-12)
+    np.testing.assert_allclose(dynamics.G(y), gammas[0] + ys[3, 0] * gammas[1], atol=1e-12)
+    assert (dynamics.ny, dynamics.nv) == (2, 2)
+
+    F, G = rng.normal(size=(2, 4)), rng.normal(size=(2, 2))
+    ys4 = rng.normal(size=(100, 4))
+    fit = fit_dynamics(ys4, commands[:100], ys4 @ F.T + commands[:100] @ G.T, lambda y: y)
+    second = BasisDynamics(fit, lambda y: y, second_order=True)
+    reference = second_order_dynamics(F, G)
+    y4 = jnp.asarray(ys4[0])
+    np.testing.assert_allclose(second.f(y4), reference.f(y4), atol=1e-12)
+    np.testing.assert_allclose(second.G(y4), reference.G(y4), atol=1e-12)
+    with pytest.raises(ValueError, match="passive_basis gives"):
+        BasisDynamics(fit, lambda y: jnp.concatenate([y, y]), second_order=True)
+
+
+def test_task_rates_and_hand_force():
+    """task_rates is H (a + B u) (the chain's own y' = [p'; J qdd + Jdot qd]); the hand
+    force solves J^T f = tau exactly on the 2-link arm and in the least-squares sense
+    (J (J^T f - tau) = 0) on the redundant 3-link arm."""
+    from reachkit.control.hierarchical.fitting import hand_force, task_rates
+
+    rng = np.random.default_rng(9)
+    for n in (2, 3):
+        arm = plants.planar_family(n, gravity=9.81)
+        x = jnp.asarray(rng.normal(size=(5, 2 * n)))
+        tau = jnp.asarray(rng.normal(size=(5, n)))
+
+        def reference(x, tau, arm=arm, n=n):
+            q, qd = x[:n], x[n:]
+            qdd = arm.forward_dynamics(q, qd, tau)
+            pdd = arm.output_jacobian(q) @ qdd + arm.output_jdot_qdot(q, qd)
+            return jnp.concatenate([arm.output_jacobian(q) @ qd, pdd])
+
+        rates, expected, forces, jacobians = jax.jit(
+            lambda x, tau, arm=arm, reference=reference, n=n: (
+                task_rates(arm, arm.hand_state, x, tau),
+                jax.vmap(reference)(x, tau),
+                hand_force(arm, x, tau),
+                jax.vmap(lambda x: arm.output_jacobian(x[:n]))(x),
+            )
+        )(x, tau)
+        np.testing.assert_allclose(rates, expected, rtol=0, atol=1e3 * EPS * np.abs(expected).max())
+        for J, ti, fi in zip(
+            np.asarray(jacobians), np.asarray(tau), np.asarray(forces), strict=True
+        ):
+            residual = J.T @ fi - ti
+            scale = 64 * EPS * np.linalg.cond(J) ** 2 * np.abs(ti).max()
+            if n == 2:
+                np.testing.assert_allclose(residual, 0.0, atol=scale)
+            np.testing.assert_allclose(J @ residual, 0.0, atol=scale * np.abs(J).max())

@@ -14,3 +14,8 @@ from .operational_space import operational_space_torque as operational_space_tor
 from .pd import JointPD as JointPD
 from .pd import inertia_scaled_gains as inertia_scaled_gains
 from .resolved_rate import ResolvedRate as ResolvedRate
+from .siso_linearization import io_linearizing_control as io_linearizing_control
+from .siso_linearization import iterated_lie_derivative as iterated_lie_derivative
+from .siso_linearization import lie_derivative as lie_derivative
+from .siso_linearization import plant_fields as plant_fields
+from .siso_linearization import relative_degree as relative_degree

@@ -25,13 +25,16 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import NamedTuple
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
 from ..._validate import check_finite, check_shape
+from ...plants._mechanical import AbstractMechanicalPlant
 from ...plants._plant import AbstractPlant
+from .low_level import AbstractHighLevelDynamics
 from .redundancy import null_space_basis
 
 
@@ -72,6 +75,11 @@ def least_squares_fit(features, targets) -> LeastSquaresFit:
     return LeastSquaresFit(coefficients, explained, raw, np.sqrt(ss_res / len(targets)))
 
 
+def _constant_basis(y: Array) -> Array:
+    """psi(y) = 1: a constant command matrix G."""
+    return jnp.ones(1)
+
+
 def dynamics_features(ys, commands, passive_basis: Callable, command_basis: Callable | None = None):
     """The regressors of rate ~ Theta^T phi(y) + sum_j psi_j(y) Gamma_j v~: for each
     sample [phi(y), psi(y) kron v~] (N, k_phi + k_psi nv); ys (N, ny), commands (N, nv),
@@ -79,7 +87,7 @@ def dynamics_features(ys, commands, passive_basis: Callable, command_basis: Call
     constant G)."""
     ys, commands = jnp.asarray(ys, jnp.float64), jnp.asarray(commands, jnp.float64)
     check_shape("commands", commands, (ys.shape[0], None))
-    command_basis = command_basis or (lambda y: jnp.ones(1))
+    command_basis = command_basis or _constant_basis
 
     def one(y, v):
         return jnp.concatenate([passive_basis(y), jnp.kron(command_basis(y), v)])
@@ -113,6 +121,69 @@ def fit_dynamics(
     return DynamicsFit(fit.coefficients[:k_phi], command, fit)
 
 
+class BasisDynamics(AbstractHighLevelDynamics):
+    """A fitted model (`fit_dynamics`) as high-level dynamics y' = f(y) + G(y) v:
+    f(y) = Theta^T phi(y), G(y) = sum_j psi_j(y) Gamma_j (eqs. 32-33), or, when
+    `second_order` (y = [p; p'] and the fitted rates p'', as eq. 58), y' = [p'; Theta^T
+    phi(y)] and G(y) = [0; sum_j psi_j(y) Gamma_j]. With phi(y) = y and psi = 1 this is
+    `second_order_dynamics(Theta^T, Gamma_1)`. The bases are the fit's (pure functions of
+    y, jittable), so the low level of eq. (11) can use any fitted nonlinear model."""
+
+    passive: Array
+    command: Array
+    passive_basis: Callable
+    command_basis: Callable
+    second_order: bool = eqx.field(static=True)
+
+    def __init__(
+        self,
+        fit: DynamicsFit,
+        passive_basis: Callable,
+        command_basis: Callable | None = None,
+        *,
+        second_order: bool = False,
+    ):
+        if not isinstance(fit, DynamicsFit):
+            raise TypeError(f"fit must be a DynamicsFit, got {type(fit).__name__}")
+        self.passive = jnp.asarray(fit.passive, jnp.float64)
+        self.command = jnp.asarray(fit.command, jnp.float64)
+        self.passive_basis = passive_basis
+        self.command_basis = command_basis or _constant_basis
+        self.second_order = bool(second_order)
+        y = jax.ShapeDtypeStruct((self.ny,), jnp.float64)
+        for name, basis, size in (
+            ("passive_basis", self.passive_basis, self.passive.shape[0]),
+            ("command_basis", self.command_basis, self.command.shape[0]),
+        ):
+            shape = jax.eval_shape(basis, y).shape
+            if shape != (size,):
+                raise ValueError(
+                    f"{name} gives {shape} for y of shape ({self.ny},); the fit has {size} "
+                    "coefficients per rate"
+                )
+
+    @property
+    def ny(self) -> int:
+        m = self.passive.shape[1]
+        return 2 * m if self.second_order else m
+
+    @property
+    def nv(self) -> int:
+        return self.command.shape[2]
+
+    def f(self, y: Array) -> Array:
+        rate = self.passive.T @ self.passive_basis(y)
+        if not self.second_order:
+            return rate
+        return jnp.concatenate([y[rate.shape[0] :], rate])
+
+    def G(self, y: Array) -> Array:
+        gain = jnp.einsum("j,jmv->mv", self.command_basis(y), self.command)
+        if not self.second_order:
+            return gain
+        return jnp.concatenate([jnp.zeros_like(gain), gain])
+
+
 def fit_quadratic_cost(commands, costs) -> tuple[np.ndarray, LeastSquaresFit]:
     """Eq. (34) / (58): the symmetric R (nv, nv) of r ~ v~^T R v~ by least squares on
     the products v~_i v~_j, i <= j, from commands (N, nv) and costs r (N,)."""
@@ -142,3 +213,30 @@ def passive_mismatch(plant: AbstractPlant, task_map: Callable, x) -> Array:
         return jax.jacfwd(task_map)(x) @ plant.drift(x)
 
     return jax.jacfwd(passive_rate)(x) @ null_space_basis(jax.jacfwd(task_map)(x))
+
+
+def task_rates(plant: AbstractPlant, task_map: Callable, states, controls) -> Array:
+    """The learning targets of eqs. (32)-(33): y' = H(x) (a(x) + B(x) u) (N, ny) for
+    samples of states (N, nx) and the controls (N, nu) applied in them."""
+    states, controls = jnp.asarray(states, jnp.float64), jnp.asarray(controls, jnp.float64)
+    check_shape("states", states, (None, plant.nx))
+    check_shape("controls", controls, (states.shape[0], plant.nu))
+
+    def rate(x, u):
+        return jax.jvp(task_map, (x,), (plant.dynamics(x, u),))[1]
+
+    return jax.vmap(rate)(states, controls)
+
+
+def hand_force(chain: AbstractMechanicalPlant, states, torques) -> Array:
+    """The hand force v~ = (J J^T)^-1 J tau (N, ny) [N] of section 5.1's fit (eq. 58), the
+    least-squares solution of J^T v~ = tau, for states (N, nx) and torques (N, nq)."""
+    states, torques = jnp.asarray(states, jnp.float64), jnp.asarray(torques, jnp.float64)
+    check_shape("states", states, (None, chain.nx))
+    check_shape("torques", torques, (states.shape[0], chain.nq))
+
+    def force(x, tau):
+        J = chain.output_jacobian(x[: chain.nq])
+        return jnp.linalg.solve(J @ J.T, J @ tau)
+
+    return jax.vmap(force)(states, torques)

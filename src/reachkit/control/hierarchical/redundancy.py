@@ -25,6 +25,8 @@ import optimistix as optx
 from jax import Array
 from jax.scipy.linalg import cho_factor, cho_solve
 
+from ..._linalg import semidefinite_solve
+
 #: Newton's stopping tolerances for the mixed cost with bounds (its gradient is piecewise
 #: linear, so Newton ends exactly once the set of violated bounds is found).
 MIXED_RTOL = 1e-12
@@ -54,18 +56,20 @@ def least_cost_control(X, W, c, d=None) -> Array:
 
         (X W^-1 X^T) y = c + X W^-1 d,    u = W^-1 (X^T y - d).
 
-    The Gram solve is a least-squares one (`jnp.linalg.lstsq`, singular values below
-    its default cut-off dropped), so a rank-deficient X whose c lies in its range
-    gives the least-cost exact solution too: the rows of y = [p; p'] that hold
+    The Gram solve drops the Gram matrix's pivots at round-off level
+    (`reachkit._linalg.semidefinite_solve`, pure JAX: no LAPACK call per state under
+    vmap), so a rank-deficient X whose c lies in its range gives the least-cost exact
+    solution too: the rows of y = [p; p'] that hold
     identically (p' = J qd, the first row of eq. 52) are such rows, for which eq.
     (13)'s stacked system (`potential_control`) is not square. d (nu,), default 0."""
     X, W, c = (jnp.asarray(a, jnp.float64) for a in (X, W, c))
     factor = cho_factor(W, lower=True)
     w_inv_xt = cho_solve(factor, X.T)
+    gram = X @ w_inv_xt
     if d is None:
-        return w_inv_xt @ jnp.linalg.lstsq(X @ w_inv_xt, c)[0]
+        return w_inv_xt @ semidefinite_solve(gram, c)
     w_inv_d = cho_solve(factor, jnp.asarray(d, jnp.float64))
-    return w_inv_xt @ jnp.linalg.lstsq(X @ w_inv_xt, c + X @ w_inv_d)[0] - w_inv_d
+    return w_inv_xt @ semidefinite_solve(gram, c + X @ w_inv_d) - w_inv_d
 
 
 def null_space_basis(X) -> Array:
