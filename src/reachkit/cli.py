@@ -14,6 +14,7 @@ from enum import StrEnum
 from pathlib import Path
 from typing import Annotated, NoReturn
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import typer
@@ -373,6 +374,11 @@ def _run_all(
             if outcome is None:
                 task = progress.add_task(escape(experiment_id), total=None, count="")
                 outcome = run_experiment(experiment_id, out, size)
+                # Each compiled program keeps its code mapped (an iLQG solve about 2,500
+                # memory maps); over a whole reproduce they would pass Linux's default
+                # vm.max_map_count (65,530) and LLVM would fail to allocate. Experiments
+                # share no compiled code, so drop it between them.
+                jax.clear_caches()
                 progress.remove_task(task)
             outcomes.append(outcome)
             progress.console.print(

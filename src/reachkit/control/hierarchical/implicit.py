@@ -164,9 +164,7 @@ def implicit_commands(low_level, states, controls) -> Array:
     `HierarchicalLowLevel`; states (N, nx) the x_k (the trajectory without its last
     state), controls (N, nu)."""
     if not isinstance(low_level, HierarchicalLowLevel):
-        raise TypeError(
-            f"low_level must be a HierarchicalLowLevel, got {type(low_level).__name__}"
-        )
+        raise TypeError(f"low_level must be a HierarchicalLowLevel, got {type(low_level).__name__}")
     states, controls = jnp.asarray(states, jnp.float64), jnp.asarray(controls, jnp.float64)
     check_shape("states", states, (None, low_level.plant.nx))
     check_shape("controls", controls, (states.shape[0], low_level.plant.nu))

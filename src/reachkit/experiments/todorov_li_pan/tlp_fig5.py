@@ -176,7 +176,7 @@ def fit_data(chain: Chain, trajectory) -> dict[str, np.ndarray]:
         "y": np.asarray(jax.vmap(chain.hand_state)(states)),
         "pdd": np.asarray(task_rates(chain, chain.hand_state, states, torques))[:, 2:],
         "force": np.asarray(hand_force(chain, states, torques)),
-        "r": W * DT * np.sum(np.asarray(torques) ** 2, axis=1),
+        "r": W * DT * np.sum(np.square(np.asarray(torques)), axis=1),
     }
 
 
@@ -308,9 +308,14 @@ class TLPFig5(Experiment):
                 dynamics, R, stats = fit_model(data, affine=model == "affine")
                 for key, value in stats.items():
                     result[f"{prefix}{model}/{key}"] = np.asarray(value)
-                adapted = two_level(chain, dynamics, R, x0, targets)
-                self._store(result, prefix + model, chain, adapted, targets)
-                last = adapted
+                defined = stats["R_min_eigenvalue"] > 0  # else no cost for the LQ problem
+                result[f"{prefix}{model}/defined"] = np.asarray(defined)
+                if defined:
+                    last = two_level(chain, dynamics, R, x0, targets)
+                    self._store(result, prefix + model, chain, last, targets)
+                else:
+                    self._store_undefined(result, prefix + model, targets.shape[0])
+                    last = None
             costs, conditions = self._refit(chain, last, x0, targets, self.refits(config.size))
             result[prefix + "refit/costs"] = costs
             result[prefix + "refit/G_condition"] = conditions
@@ -336,18 +341,32 @@ class TLPFig5(Experiment):
         """Section 3.4's iteration: the affine model fitted to the last controller's
         reaches, `count` times; the costs (count, DIRECTIONS) of each refitted
         controller and the condition of each fitted G (count,), NaN from the first
-        refit whose data are not finite on (a refitted controller can diverge)."""
+        refit whose data are not finite (a refitted controller can diverge) or whose
+        fitted R is not positive definite (the last controller's hand forces too
+        nearly collinear to identify it) on."""
         costs = np.full((count, targets.shape[0]), np.nan)
         conditions = np.full(count, np.nan)
-        for i in range(count):
+        for i in range(count if last is not None else 0):
             data = fit_data(chain, last)
-            if not all(np.all(np.isfinite(v)) for v in data.values()):
+            with np.errstate(over="ignore", invalid="ignore"):
+                finite = all(np.all(np.isfinite(v)) for v in data.values())
+            if not finite:
                 break
-            dynamics, R, _ = fit_model(data, affine=True)
+            dynamics, R, stats = fit_model(data, affine=True)
             conditions[i] = np.linalg.cond(np.asarray(dynamics.G_matrix)[2:])
+            if not stats["R_min_eigenvalue"] > 0:  # not a cost: no LQ high level
+                break
             last = two_level(chain, dynamics, R, x0, targets)
             costs[i] = reach_costs(chain, last.states, last.controls, targets)
         return costs, conditions
+
+    @staticmethod
+    def _store_undefined(result: Result, key: str, reaches: int) -> None:
+        """NaN results of an adapted controller whose fitted R is not positive definite."""
+        result[key + "/costs"] = np.full(reaches, np.nan)
+        result[key + "/paths"] = np.full((reaches, STEPS + 1, 2), np.nan)
+        result[key + "/straightness"] = np.full(reaches, np.nan)
+        result[key + "/finite"] = np.ones(reaches, bool)
 
     @staticmethod
     def _store(result: Result, key: str, chain: Chain, trajectory, targets) -> None:
@@ -367,17 +386,23 @@ class TLPFig5(Experiment):
     def checks(self, result: Result) -> list[Check]:
         names = self._names(result)
         finite = [np.all(v) for k, v in result.items() if k.endswith("/finite")]
+        undefined = {
+            k[: -len("defined")] for k, v in result.items() if k.endswith("/defined") and not v
+        }
         costs_finite = [
             np.all(np.isfinite(v))
             for k, v in result.items()
-            if k.endswith("costs") and "/refit/" not in k  # a refit may diverge (tables)
+            if k.endswith("costs")
+            and "/refit/" not in k  # a refit may diverge (tables)
+            and k[: -len("costs")] not in undefined  # no adapted model (tables, notes)
         ]
         converged = np.concatenate([result[f"{n}/optimal/status"] == CONVERGED for n in names])
         below = []
         for n in names:
             best = result[f"{n}/optimal/costs"]
             for c in ("trivial", "eq58", "affine"):
-                below.append(best <= result[f"{n}/{c}/costs"])
+                if result.get(f"{n}/{c}/defined", True):
+                    below.append(best <= result[f"{n}/{c}/costs"])
         checks = [
             count_check(
                 "invariant",
@@ -397,7 +422,8 @@ class TLPFig5(Experiment):
             count_check(
                 "invariant",
                 "the optimum is below every two-level controller",
-                "iLQG's cost <= the trivial and adapted controllers' on every reach",
+                "iLQG's cost <= the trivial and adapted controllers' on every reach (where the "
+                "fitted R is a cost)",
                 np.concatenate(below),
                 note="a feasible torque sequence cannot beat the optimum of the same "
                 "problem; a failure would show a local minimum of iLQG.",
@@ -415,7 +441,12 @@ class TLPFig5(Experiment):
     def _seed_checks(self, result: Result, names: list[str]) -> list[Check]:
         main = f"{MAIN}/affine/"
         others = ", ".join(
-            f"{n}: {100 * self._reduction(result, n, 'affine'):.0f}%" for n in names if n != MAIN
+            f"{n}: {100 * self._reduction(result, n, 'affine'):.0f}%"
+            if result[f"{n}/affine/defined"]
+            else f"{n}: no adapted controller (the fitted R is indefinite, eigenvalue "
+            f"{float(result[f'{n}/affine/R_min_eigenvalue']):.2g})"
+            for n in names
+            if n != MAIN
         )
         literal = self._reduction(result, MAIN, "eq58")
         optimal = self._reduction(result, MAIN, "optimal")
