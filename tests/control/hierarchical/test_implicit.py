@@ -170,3 +170,38 @@ def test_validation():
         ImplicitHierarchy(IMPLICIT, _solution(2, 1, nv=3))
     with pytest.raises(ValueError, match="controls"):
         implicit_commands(IMPLICIT, states(3), jnp.zeros((2, 2)))
+
+
+@pytest.mark.slow
+def test_implicit_ilqg_finds_the_plant_optimum_on_a_non_redundant_arm():
+    """With Euler steps, the augmented problem is the plant's problem under the change of
+    control u = u(v, x_k), a bijection for y = [p; p'] on the 2-link arm: iLQG on each
+    converges to the same optimum. Both stop at a relative cost change of 1e-12; the
+    costs are compared at 1e-8 (a Gauss-Newton iterate's gap to the optimum is a
+    multiple of its last step), and since J(u) - J* = 1/2 du^T H du near a minimum the
+    torques then agree to about sqrt(1e-8) = 1e-4 relative."""
+    from reachkit.control.optimal import ILQGOptions, ilqg
+
+    knots, dt = 40, 0.01
+    x0 = jnp.array([-np.pi / 3, 2 * np.pi / 3, 0.0, 0.0])
+    target = ARM.output(x0) + jnp.array([0.1, 0.05])
+    cost = ReachingCost(ARM, target, jnp.asarray(R) * 1e3, final_weight=1.0)
+    options = ILQGOptions(max_iterations=200, tolerance=1e-12)
+    hold = jnp.tile(ARM.gravity(x0[:2]), (knots, 1))
+    plant = ilqg(ARM, cost, x0, hold, dt, integrator="euler", options=options)
+    states = plant.x[:-1]
+    warm = implicit_commands(IMPLICIT, states, hold)
+    implicit = ilqg(
+        AugmentedPlant(ARM, IMPLICIT),
+        LowLevelCost(cost, IMPLICIT),
+        x0,
+        warm,
+        dt,
+        integrator="euler",
+        options=options,
+    )
+    assert int(plant.status) == 0 and int(implicit.status) == 0
+    gap = 1e-8
+    np.testing.assert_allclose(implicit.cost, plant.cost, rtol=gap)
+    torques = jax.vmap(IMPLICIT.control)(implicit.u, implicit.x[:-1])
+    np.testing.assert_allclose(torques, plant.u, rtol=0, atol=np.sqrt(gap) * np.abs(plant.u).max())
