@@ -44,13 +44,21 @@ def check_symmetric_positive_definite(name: str, matrices, *, semi: bool = False
     if not is_concrete(matrices):
         return
     stack = np.asarray(matrices, dtype=float).reshape((-1,) + np.shape(matrices)[-2:])
-    for k, m in enumerate(stack):
-        if not np.allclose(m, m.T, atol=1e-12 * max(1.0, np.abs(m).max())):
-            raise ValueError(f"{name}[{k}] must be symmetric, got {m.tolist()}")
-        eig = np.linalg.eigvalsh(m)
-        if (eig.min() < 0) if semi else (eig.min() <= 0):
-            kind = "positive semidefinite" if semi else "positive definite"
-            raise ValueError(f"{name}[{k}] must be {kind}; its eigenvalues are {eig.tolist()}")
+    # One batched test for the whole stack (a horizon of thousands of knots), with
+    # np.allclose's tolerances per matrix.
+    scale = np.maximum(1.0, np.abs(stack).max(axis=(1, 2), initial=0.0))
+    transposed = np.swapaxes(stack, 1, 2)
+    asymmetric = ~np.all(
+        np.isclose(stack, transposed, atol=1e-12 * scale[:, None, None]), axis=(1, 2)
+    )
+    eig = np.linalg.eigvalsh(stack)
+    smallest = eig.min(axis=1, initial=np.inf)
+    failing = asymmetric | ((smallest < 0) if semi else (smallest <= 0))
+    for k in np.flatnonzero(failing)[:1]:
+        if asymmetric[k]:
+            raise ValueError(f"{name}[{k}] must be symmetric, got {stack[k].tolist()}")
+        kind = "positive semidefinite" if semi else "positive definite"
+        raise ValueError(f"{name}[{k}] must be {kind}; its eigenvalues are {eig[k].tolist()}")
 
 
 def check_limits(lower, upper) -> None:

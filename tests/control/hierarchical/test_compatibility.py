@@ -64,15 +64,21 @@ def test_nilpotent_x_sums_its_finite_series(k):
 @given(st.integers(0, 10_000), st.integers(1, 6), st.floats(0.05, 1.0))
 def test_invertible_x_matches_scipy_expm(seed, k, scale):
     """Eq. (25) where it applies: (expm(X) - I) X^-1 with scipy's expm and solve. The two
-    differ by the round-off of each, amplified by cond(X) in the solve.
+    differ by the round-off of each, amplified by cond(X) in the solve, and by the
+    reference's cancellation in expm(X) - I.
 
     |X| of order one, the predictive step's range (X = dt A, dt A << 1 for the arms at
     millisecond steps). Beyond it `jax.scipy.linalg.expm` is less accurate than this
     bound: its scaling leaves the Pade approximant outside its backward-stable range
     (`reachkit.control.optimal.lq`), as this test found with scales up to 3."""
     X = random_matrix(seed, k, scale)
-    reference = np.linalg.solve(X.T, (scipy.linalg.expm(X) - np.eye(k)).T).T
-    bound = 256 * EPS * np.linalg.cond(X) * np.abs(reference).max()
+    exponential = scipy.linalg.expm(X)
+    reference = np.linalg.solve(X.T, (exponential - np.eye(k)).T).T
+    # The reference's own error: expm(X) - I cancels to an absolute error of order
+    # eps |expm(X)|, which X^-1 amplifies (hypothesis found k = 1, X = -7e-4: the
+    # reference is off by 3e-13 relative there, T(X, inf) is not).
+    cancellation = np.abs(exponential).max() * np.linalg.norm(np.linalg.inv(X), np.inf)
+    bound = 256 * EPS * (np.linalg.cond(X) * np.abs(reference).max() + cancellation)
     np.testing.assert_allclose(step(X), reference, rtol=0, atol=bound)
 
 

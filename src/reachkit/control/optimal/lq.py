@@ -154,18 +154,25 @@ def _check_controllable(A: Array, B: Array, T: Array) -> None:
 
 
 def _check_positive_semidefinite(name: str, matrix: Array) -> None:
-    """Raise ValueError unless `matrix` is symmetric with eigenvalues >= -1e-12 |matrix|
-    (a round-off tolerance, so that a computed L L^T of low rank passes)."""
+    """Raise ValueError unless `matrix` (n, n), or each matrix of a stack (..., n, n)
+    (named `name[k]` in the message), is symmetric with eigenvalues >= -1e-12 |matrix|
+    (a round-off tolerance, so that a computed L L^T of low rank passes). A stack is
+    checked in one batched `eigvalsh`, not matrix by matrix."""
     if not is_concrete(matrix):
         return
     M = np.asarray(matrix)
-    scale = max(1.0, float(np.abs(M).max()))
-    if not np.allclose(M, M.T, rtol=0.0, atol=1e-12 * scale):
-        raise ValueError(f"{name} must be symmetric, got {M.tolist()}")
-    eigenvalues = np.linalg.eigvalsh(M)
-    if eigenvalues.min() < -1e-12 * scale:
+    stack = M.reshape((-1,) + M.shape[-2:])
+    scale = np.maximum(1.0, np.abs(stack).max(axis=(1, 2), initial=0.0))
+    tolerance = 1e-12 * scale[:, None, None]
+    asymmetric = np.abs(stack - np.swapaxes(stack, 1, 2)) > tolerance
+    eigenvalues = np.linalg.eigvalsh(stack)
+    negative = eigenvalues.min(axis=1, initial=np.inf) < -1e-12 * scale
+    for k in np.flatnonzero(asymmetric.any(axis=(1, 2)) | negative)[:1]:
+        label = name if M.ndim == 2 else f"{name}[{k}]"
+        if asymmetric[k].any():
+            raise ValueError(f"{label} must be symmetric, got {stack[k].tolist()}")
         raise ValueError(
-            f"{name} must be positive semidefinite; its eigenvalues are {eigenvalues.tolist()}"
+            f"{label} must be positive semidefinite; its eigenvalues are {eigenvalues[k].tolist()}"
         )
 
 

@@ -187,8 +187,7 @@ class DiscreteLQ(eqx.Module):
         Omega = jnp.zeros((nx, nx)) if noise_cov is None else noise_cov
         self.noise_cov = _stack("noise_cov (Omega)", Omega, (nx, nx), N)
         for name, stack in (("Q", self.Q), ("Omega", self.noise_cov), ("Qf", self.Qf[None])):
-            for k, matrix in enumerate(np.asarray(stack) if is_concrete(stack) else ()):
-                _check_positive_semidefinite(f"{name}[{k}]", matrix)
+            _check_positive_semidefinite(name, stack)
         check_symmetric_positive_definite("R", self.R)
 
     @property

@@ -151,8 +151,7 @@ class PartiallyObservedLQ(eqx.Module):
         eta = jnp.zeros((nx, nx)) if internal_cov is None else internal_cov
         self.internal_cov = _stack("internal_cov (Omega^eta)", eta, (nx, nx), N)
         check_symmetric_positive_definite("observation_cov (Omega^omega)", self.observation_cov)
-        for k, matrix in enumerate(np.asarray(self.internal_cov) if is_concrete(eta) else ()):
-            _check_positive_semidefinite(f"internal_cov (Omega^eta)[{k}]", matrix)
+        _check_positive_semidefinite("internal_cov (Omega^eta)", self.internal_cov)
 
     def stages(self) -> tuple[Array, ...]:
         """(A, B, Q, R, C, Omega^xi, H, Omega^omega, D, Omega^eta), each stacked over the
