@@ -150,8 +150,9 @@ def stationary_lqr(A, B, Q, R, steps: int) -> tuple[np.ndarray, float, float]:
 @jax.jit(static_argnames=("steps",))
 def _riccati_knots(A, B, Q, R, steps: int):
     """L at knots 0 and steps // 2 (u = L x), S at knot 1 and the status of
-    `discrete_lqr` over `steps` steps. Traced, so `DiscreteLQ` skips its knot-by-knot
-    checks of the (constant) matrices, which `stationary_lqr` made once."""
+    `discrete_lqr` over `steps` steps, in one compiled program (traced, `DiscreteLQ`
+    leaves its checks of the constant matrices to `stationary_lqr`, which made them
+    once)."""
     solution = discrete_lqr(A, B, Q, R, jnp.zeros_like(Q), horizon=steps)
     return -solution.gains[0], -solution.gains[steps // 2], solution.S[1], solution.ok
 
