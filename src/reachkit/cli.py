@@ -374,7 +374,7 @@ def _run_all(
             if outcome is None:
                 task = progress.add_task(escape(experiment_id), total=None, count="")
                 outcome = run_experiment(experiment_id, out, size)
-                # Each compiled program keeps its code mapped (an iLQG solve about 2,500
+                # Each compiled program keeps its code mapped (an iLQG solve thousands of
                 # memory maps); over a whole reproduce they would pass Linux's default
                 # vm.max_map_count (65,530) and LLVM would fail to allocate. Experiments
                 # share no compiled code, so drop it between them.

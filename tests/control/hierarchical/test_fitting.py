@@ -231,3 +231,28 @@ def test_task_rates_and_hand_force():
             if n == 2:
                 np.testing.assert_allclose(residual, 0.0, atol=scale)
             np.testing.assert_allclose(J @ residual, 0.0, atol=scale * np.abs(J).max())
+
+
+def test_pooled_variance_explained_is_the_share_of_the_total_sum_of_squares():
+    """1 - SS_res / SS over both targets at once, computed directly from the residuals of
+    the fitted coefficients, about the mean and about zero; 1 for a noiseless fit."""
+    from reachkit.control.hierarchical.fitting import pooled_variance_explained
+
+    rng = np.random.default_rng(12)
+    features = rng.normal(size=(200, 3))
+    targets = features @ rng.normal(size=(3, 2)) + rng.normal(size=(200, 2)) * [0.1, 2.0] + 5
+    fit = least_squares_fit(features, targets)
+    residual = targets - features @ fit.coefficients
+    centred = targets - targets.mean(axis=0)
+    expected = 1 - np.sum(residual**2) / np.sum(centred**2)
+    raw = 1 - np.sum(residual**2) / np.sum(targets**2)
+    np.testing.assert_allclose(pooled_variance_explained(fit, targets), expected, rtol=1e-12)
+    np.testing.assert_allclose(
+        pooled_variance_explained(fit, targets, about_mean=False), raw, rtol=1e-12
+    )
+    exact = least_squares_fit(features, features @ np.ones((3, 2)))
+    np.testing.assert_allclose(
+        pooled_variance_explained(exact, features @ np.ones((3, 2))), 1.0, atol=1e-12
+    )
+    with pytest.raises(ValueError, match="targets must have shape"):
+        pooled_variance_explained(fit, np.ones((200, 3)))

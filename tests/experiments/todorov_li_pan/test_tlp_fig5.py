@@ -1,6 +1,6 @@
 """Todorov-Li-Pan section 5.1 (experiment tlp-fig5): trivial versus adapted high-level
-dynamics. Slow (iLQG on the arm and on the augmented plant of the implicit method, about
-two minutes at the quick size): `pytest -m slow`."""
+dynamics. Slow (iLQG on the arm and on the augmented plant of the implicit method, minutes
+even at the quick size): `pytest -m slow`."""
 
 from __future__ import annotations
 

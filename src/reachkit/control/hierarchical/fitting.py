@@ -80,6 +80,18 @@ def _constant_basis(y: Array) -> Array:
     return jnp.ones(1)
 
 
+def pooled_variance_explained(fit: LeastSquaresFit, targets, *, about_mean: bool = True) -> float:
+    """The share of variance of all targets (N, m) together that `fit` explains,
+    1 - sum_j SS_res,j / sum_j SS_j (about the targets' means, or about zero), e.g. of
+    both components of p'' at once as the seed reports one number for eq. (58)."""
+    targets = np.asarray(targets, float)
+    targets = targets[:, None] if targets.ndim == 1 else targets
+    check_shape("targets", targets, (None, fit.rms_residual.shape[0]))
+    centred = targets - targets.mean(axis=0) if about_mean else targets
+    residual = len(targets) * fit.rms_residual**2
+    return float(1 - np.sum(residual) / np.sum(centred**2))
+
+
 def dynamics_features(ys, commands, passive_basis: Callable, command_basis: Callable | None = None):
     """The regressors of rate ~ Theta^T phi(y) + sum_j psi_j(y) Gamma_j v~: for each
     sample [phi(y), psi(y) kron v~] (N, k_phi + k_psi nv); ys (N, ny), commands (N, nv),

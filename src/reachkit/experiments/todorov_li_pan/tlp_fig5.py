@@ -55,7 +55,7 @@ from ...control.hierarchical import (
     point_mass_dynamics,
     second_order_dynamics,
 )
-from ...control.hierarchical.fitting import hand_force, task_rates
+from ...control.hierarchical.fitting import hand_force, pooled_variance_explained, task_rates
 from ...control.hierarchical.implicit import (
     AugmentedPlant,
     ImplicitHierarchy,
@@ -180,14 +180,6 @@ def fit_data(chain: Chain, trajectory) -> dict[str, np.ndarray]:
     }
 
 
-def _pooled(explained: np.ndarray, targets: np.ndarray, about_mean: bool) -> float:
-    """The variance explained of all components together, from each one's (a weighted
-    mean of them, weighted by the components' sums of squares)."""
-    centred = targets - targets.mean(axis=0) if about_mean else targets
-    weights = np.sum(centred**2, axis=0)
-    return float(1 - np.sum((1 - explained) * weights) / np.sum(weights))
-
-
 def fit_model(data: dict[str, np.ndarray], affine: bool):
     """Eq. (58) fitted to `data`: (second-order dynamics, fitted R, statistics). affine:
     a constant term f0 in p'' (module docstring)."""
@@ -201,8 +193,8 @@ def fit_model(data: dict[str, np.ndarray], affine: bool):
     f0 = theta[:, 4] if affine else None
     dynamics = second_order_dynamics(theta[:, :4], fit.command[0], f0)
     stats = {
-        "pdd_explained": _pooled(fit.fit.variance_explained, data["pdd"], True),
-        "pdd_explained_raw": _pooled(fit.fit.variance_explained_raw, data["pdd"], False),
+        "pdd_explained": pooled_variance_explained(fit.fit, data["pdd"]),
+        "pdd_explained_raw": pooled_variance_explained(fit.fit, data["pdd"], about_mean=False),
         "r_explained": float(cost_fit.variance_explained[0]),
         "r_explained_raw": float(cost_fit.variance_explained_raw[0]),
         "R_min_eigenvalue": float(np.linalg.eigvalsh(R).min()),
