@@ -30,6 +30,9 @@ from reachkit.plants import AbstractPlant, LinearPlant
 from reachkit.plants._plant import control_bounds
 
 EPS = float(np.finfo(np.float64).eps)
+#: XLA on CPU flushes subnormal results to zero: each term can lose up to the smallest
+#: normal number beyond its round-off (the standard model with underflow, Higham 2.8).
+TINY = float(np.finfo(np.float64).tiny)
 SETTINGS = settings(max_examples=15, deadline=None)
 DAMPING = 0.7  # c of the pendulum [1/s]
 
@@ -137,8 +140,8 @@ CASES = {
     "4 integrators": (_chain(4), _y_q, 4),
 }
 
-STATE = st.floats(-1.2, 1.2)
-COMMAND = st.floats(-10.0, 10.0)
+STATE = st.floats(-1.2, 1.2, allow_subnormal=False)  # XLA flushes subnormals
+COMMAND = st.floats(-10.0, 10.0, allow_subnormal=False)
 
 
 def _state(plant, values):
@@ -182,11 +185,12 @@ def test_lie_derivatives_of_the_pendulum_match_closed_forms(q, qd):
     assert float(la) == qd
     assert float(lb) == 0.0
     assert float(l0) == q
-    # A few terms of magnitude <= 2: 16 eps each.
-    np.testing.assert_allclose(la2, qdd, rtol=0, atol=16 * EPS * (abs(np.sin(q)) + abs(qd)))
+    # A few terms of magnitude <= 2: 16 eps each, and a flushed subnormal per term.
+    atol = 16 * EPS * (abs(np.sin(q)) + abs(qd)) + 4 * TINY
+    np.testing.assert_allclose(la2, qdd, rtol=0, atol=atol)
     np.testing.assert_allclose(lbla, 1 / (2 + np.cos(q)), rtol=16 * EPS)
     closed = np.array([np.cos(q) * qd**2 + np.sin(q) * qdd, 2 * q * qd])
-    scale = 16 * EPS * (np.abs(closed) + np.abs(np.sin(q) * qdd) + 4)
+    scale = 16 * EPS * (np.abs(closed) + np.abs(np.sin(q) * qdd) + 4) + 8 * TINY
     np.testing.assert_array_less(np.abs(np.asarray(vec) - closed), scale)
     np.testing.assert_array_less(np.abs(np.asarray(vec) - np.asarray(h_a)), scale)
 
@@ -338,7 +342,7 @@ def test_closed_loop_output_is_an_integrator_chain(name, values, v):
     x = _state(plant, values)
     derivatives, open_loop, scale = _closed_loop(name)(jnp.asarray(v), x)
     derivatives, open_loop = np.asarray(derivatives), np.asarray(open_loop)
-    assert abs(derivatives[r] - v) <= 512 * EPS * float(scale)
+    assert abs(derivatives[r] - v) <= 512 * EPS * float(scale) + 16 * TINY
     np.testing.assert_array_less(
         np.abs(derivatives[:r] - open_loop), 64 * EPS * (1 + np.abs(open_loop))
     )
@@ -365,8 +369,8 @@ def test_pendulum_control_closed_form(q, qd, v):
     assert u.shape == (1,)
     expected = (v + np.sin(q) + DAMPING * qd) * (2 + np.cos(q))
     magnitude = (abs(v) + abs(np.sin(q)) + abs(DAMPING * qd)) * (2 + np.cos(q))
-    assert abs(float(u[0]) - expected) <= 16 * EPS * magnitude
-    assert abs(float(qdd) - v) <= 32 * EPS * magnitude
+    assert abs(float(u[0]) - expected) <= 16 * EPS * magnitude + 4 * TINY
+    assert abs(float(qdd) - v) <= 32 * EPS * magnitude + 8 * TINY
 
 
 def test_control_jit_vmap_grad():
@@ -430,7 +434,7 @@ def test_eq42_is_the_hierarchical_law(q, qd, v):
     for name, (hierarchical, linearizing, scale) in zip(FIRST_ORDER, pairs, strict=True):
         assert hierarchical.shape == linearizing.shape == (1,), name
         difference = abs(float(hierarchical[0]) - float(linearizing[0]))
-        assert difference <= 256 * EPS * float(scale), name
+        assert difference <= 256 * EPS * float(scale) + 8 * TINY, name
 
 
 # --------------------------------------------------------------------------- validation
