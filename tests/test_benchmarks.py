@@ -181,7 +181,12 @@ def test_hierarchical_rows_and_report():
     assert [r.dof for r in rows.fig4] == [2, 3] and all(r.seconds > 0 for r in rows.fig4)
     assert [r.batch for r in rows.steps] == [1, 64]
     assert all(min(r.constrained, r.qp, r.operational_space) > 0 for r in rows.steps)
+    assert [(r.k, r.solver) for r in rows.solves] == [
+        (k, name) for k in (2, 7) for name in ("spd_solve", "lu_solve")
+    ]
+    assert all(min(r.ours, r.lapack) > 0 for r in rows.solves)
     console = Console(file=io.StringIO(), width=200)
     hierarchical.report(rows, console)
     text = console.file.getvalue()
     assert "tlp-fig4 evaluation" in text and "Panda" in text and "nan" not in text.lower()
+    assert "Small solves" in text

@@ -1,20 +1,27 @@
-"""The small solves of reachkit._linalg: `spd_solve` (unrolled Cholesky, cho_solve
-above UNROLL_MAX) against NumPy on random SPD matrices, batched, under jit and vmap;
-`right_inverse_apply` against NumPy's pseudo-inverse at full row rank, its
-minimum-norm property, and its damping where J loses rank exactly."""
+"""The small solves of reachkit._linalg: `spd_solve` (unrolled Cholesky entry by entry
+up to UNROLL_MAX, column by column up to COLUMNS_MAX, cho_solve above) against NumPy
+on random SPD matrices, batched, under jit and vmap; `lu_solve` (pivoted elimination)
+against the backward error bound of LU with partial pivoting; `condition_bound`
+against NumPy's condition number; `right_inverse_apply` against NumPy's pseudo-inverse
+at full row rank, its minimum-norm property, and its damping where J loses rank
+exactly."""
 
 from __future__ import annotations
 
 import jax
 import numpy as np
 import pytest
+import scipy.linalg
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from reachkit._linalg import (
+    COLUMNS_MAX,
     UNROLL_MAX,
     cholesky_lower,
     cholesky_solve,
+    condition_bound,
+    lu_solve,
     right_inverse_apply,
     semidefinite_solve,
     spd_solve,
@@ -31,6 +38,9 @@ right_inverse = jax.jit(right_inverse_apply)
 factor = jax.jit(cholesky_lower)
 factor_solve = jax.jit(cholesky_solve)
 semidefinite = jax.jit(jax.vmap(semidefinite_solve))
+lu = jax.jit(lu_solve)
+lu_vmapped = jax.jit(jax.vmap(lu_solve))
+condition = jax.jit(condition_bound)
 
 seeds = st.integers(0, 2**32 - 1)
 
@@ -73,7 +83,8 @@ def solve_bounds(matrix, x, cond, k):
 @given(seeds, st.integers(0, 6))
 def test_spd_solve_agrees_with_numpy_for_every_size_batched_jit_and_vmap(seed, log_cond):
     rng = np.random.default_rng(seed)
-    for k in range(1, UNROLL_MAX + 2):  # k = UNROLL_MAX + 1 takes the cho_solve fallback
+    # k = UNROLL_MAX + 1: the column-by-column factor; COLUMNS_MAX + 1: the cho_solve fallback.
+    for k in (*range(1, UNROLL_MAX + 2), COLUMNS_MAX + 1):
         matrix, cond = spd_batch(rng, k, log_cond)
         rhs = rng.standard_normal((*BATCH, k))
         expected = np.linalg.solve(matrix, rhs[..., None])[..., 0]
@@ -90,7 +101,7 @@ def test_spd_solve_agrees_with_numpy_for_every_size_batched_jit_and_vmap(seed, l
 
 
 def test_spd_solve_unbatched():
-    """A single system (k, k), (k,): the unrolled form and the fallback."""
+    """A single system (k, k), (k,): the two unrolled forms."""
     rng = np.random.default_rng(1)
     for k in VMAPPED:
         matrix, cond = spd_batch(rng, k, 2)
@@ -109,7 +120,7 @@ def test_cholesky_factor_and_matrix_solve_agree_with_numpy(seed, log_cond):
     side (k, m) solves each column within the Cholesky solve's forward error bound
     (`solve_bounds`) of NumPy's solution."""
     rng = np.random.default_rng(seed)
-    for k in (1, 2, UNROLL_MAX, UNROLL_MAX + 1):
+    for k in (1, 2, UNROLL_MAX, UNROLL_MAX + 1, COLUMNS_MAX + 1):
         matrix, cond = spd_batch(rng, k, log_cond)
         L = np.asarray(factor(matrix))
         assert np.all(np.triu(L, 1) == 0)
@@ -132,6 +143,67 @@ def test_cholesky_of_an_indefinite_matrix_is_not_finite():
         matrix = np.eye(k)
         matrix[-1, -1] = -1.0
         assert not np.all(np.isfinite(np.asarray(factor(matrix))))
+        assert np.asarray(condition(matrix)) == np.inf
+
+
+def gamma(n):
+    """Higham's gamma_n = n eps / (1 - n eps), the bound of n rounded operations."""
+    return n * EPS / (1 - n * EPS)
+
+
+#: lu_solve's sizes: 1, the smallest with a pivot choice, a few column-by-column ones and
+#: the LAPACK fallback.
+LU_SIZES = (1, 2, 3, UNROLL_MAX + 1, COLUMNS_MAX + 1)
+
+
+@settings(max_examples=10, deadline=None)
+@given(seeds, st.integers(0, 6))
+def test_lu_solve_meets_the_backward_error_bound_of_partial_pivoting(seed, log_cond):
+    """x from `lu_solve` solves (A + E) x = b with |E| <= gamma_3k |L| |U| componentwise
+    (Higham, Accuracy and Stability of Numerical Algorithms, 2nd ed., thm. 9.4), L and
+    U the factors of partial pivoting (scipy.linalg.lu: the same pivot rule, so the
+    same factors to round-off), for vector and matrix right-hand sides, batched, jit
+    and vmap. The residual b - A x, itself computed with error below gamma_(k+1)
+    (|A| |x| + |b|), is checked against the sum of the two."""
+    rng = np.random.default_rng(seed)
+    for k in LU_SIZES:
+        s = np.logspace(0, -log_cond, k) if k > 1 else np.ones(1)
+        matrix = np.stack([orthogonal(rng, k) @ np.diag(s) @ orthogonal(rng, k) for _ in range(3)])
+        rhs = rng.standard_normal((3, k, 2))
+        outputs = [np.asarray(lu(matrix, rhs))]
+        outputs += [np.asarray(lu_vmapped(matrix, rhs[..., j]))[..., None] for j in range(2)]
+        for x in (outputs[0], np.concatenate(outputs[1:], axis=-1)):
+            assert x.shape == (3, k, 2)
+            for A, b, xi in zip(matrix, rhs, x, strict=True):
+                _, L, U = scipy.linalg.lu(A)
+                bound = gamma(3 * k) * np.abs(L) @ np.abs(U) @ np.abs(xi)
+                bound += gamma(k + 1) * (np.abs(A) @ np.abs(xi) + np.abs(b))
+                assert np.all(np.abs(b - A @ xi) <= bound), k
+
+
+def test_lu_solve_pivots():
+    """A zero leading entry (elimination without pivoting divides by it)."""
+    A = np.array([[0.0, 2.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 3.0]])
+    b = np.array([1.0, 2.0, 3.0])
+    np.testing.assert_allclose(np.asarray(lu(A, b)), np.linalg.solve(A, b), rtol=8 * EPS)
+
+
+@settings(max_examples=10, deadline=None)
+@given(seeds, st.integers(0, 6))
+def test_condition_bound_is_exact_at_two_and_within_k_above(seed, log_cond):
+    """k <= 2: cond_2(A) itself, to the rounding of det = ac - b^2 (a relative error of
+    a few eps cond); k > 2: cond_2 <= bound <= k cond_2, to the rounding of A^-1 (a
+    relative error of c k eps cond by `solve_bounds`)."""
+    rng = np.random.default_rng(seed)
+    for k in (1, 2, 3, UNROLL_MAX + 1):
+        matrix, cond = spd_batch(rng, k, log_cond)
+        bound = np.asarray(condition(matrix))
+        slack = 2 * k * (3 * k + 1) * EPS * cond
+        if k <= 2:
+            assert np.all(np.abs(bound - cond) <= 8 * EPS * cond * (1 + cond))
+        else:
+            assert np.all(bound >= cond * (1 - slack))
+            assert np.all(bound <= k * cond * (1 + slack))
 
 
 def full_row_rank(rng, m, n, log_cond):

@@ -18,7 +18,8 @@ is rank deficient up to those errors, which the caller states as `atol`.
 
 These functions act on concrete arrays (NumPy); rank decisions validate inputs at
 the public boundary, outside `jit`. The small solves at the end (`spd_solve`,
-`right_inverse_apply`) are pure JAX, for the batched inner loops.
+`lu_solve`, `semidefinite_solve`, `right_inverse_apply`, `condition_bound`) are pure
+JAX for k <= COLUMNS_MAX, for the batched inner loops.
 """
 
 from __future__ import annotations
@@ -80,8 +81,12 @@ def numerical_rank(matrix: ArrayLike) -> int:
 
 # ------------------------------------------------------------------ small solves
 
-#: The largest k for which `spd_solve` unrolls its factorization (k^3 / 6 operations).
+#: The largest k for which `spd_solve` unrolls its factorization entry by entry (k^3 / 6
+#: operations).
 UNROLL_MAX = 6
+#: The largest k the small solves factor in pure JAX; above UNROLL_MAX they go column by
+#: column (k vector steps), above COLUMNS_MAX they call LAPACK.
+COLUMNS_MAX = 16
 
 
 def _factor_entries(matrix) -> list[list]:
@@ -113,21 +118,42 @@ def _substitute(factor: list[list], rows: list) -> list:
     return x
 
 
+def _factor_columns(matrix):
+    """The lower Cholesky factor of A (..., k, k), left-looking (Golub & Van Loan,
+    algorithm 4.2.2; the same operations as LAPACK's unblocked potf2, so the same
+    backward error): column j is (A e_j - sum_p L_jp L e_p) / sqrt(pivot), one vector
+    operation per term, k^2 / 2 of them."""
+    k = matrix.shape[-1]
+    rows = jnp.arange(k)
+    columns = []
+    for j in range(k):
+        column = matrix[..., :, j]
+        for previous in columns:
+            column = column - previous * previous[..., j : j + 1]
+        column = column / jnp.sqrt(column[..., j : j + 1])
+        columns.append(jnp.where(rows >= j, column, 0.0))
+    return jnp.stack(columns, axis=-1)
+
+
 def cholesky_lower(matrix):
     """The lower Cholesky factor L of a symmetric positive definite A (..., k, k), A = L L^T.
 
     For k <= `UNROLL_MAX` the factorization is unrolled into k^3 / 6 elementwise
-    operations on the entries (`_factor_entries`). Why not `jnp.linalg.cholesky`: on
-    CPU a tiny factorization lowers to one LAPACK call per matrix (per knot of a scan,
-    per row of a vmap), whereas the unrolled form fuses with its neighbours and
-    vectorizes across a batch (benchmarks/multiref.py: several times faster for the
-    3 x 3 systems of Hersch-Billard's eqs. 14 and 27). Larger k falls back to
-    `jnp.linalg.cholesky`. Pure JAX; NaN from the first non-positive pivot on where A
-    is not positive definite.
+    operations on the entries (`_factor_entries`), up to `COLUMNS_MAX` into k^2 / 2
+    operations on columns (`_factor_columns`). Why not `jnp.linalg.cholesky`: on CPU a
+    tiny factorization lowers to one LAPACK call per matrix (per knot of a scan, per
+    row of a vmap), whereas the unrolled form fuses with its neighbours and vectorizes
+    across a batch (benchmarks/multiref.py: several times faster for the 3 x 3 systems
+    of Hersch-Billard's eqs. 14 and 27; benchmarks/hierarchical.py for k up to 10), and
+    jaxlib 0.10's batched LAPACK kernels can deadlock a 2-core machine's thread pool
+    (`semidefinite_solve`). Larger k falls back to `jnp.linalg.cholesky`. Pure JAX; NaN
+    from the first non-positive pivot on where A is not positive definite.
     """
     k = matrix.shape[-1]
-    if k > UNROLL_MAX:
+    if k > COLUMNS_MAX:
         return jnp.linalg.cholesky(matrix)
+    if k > UNROLL_MAX:
+        return _factor_columns(matrix)
     factor = _factor_entries(matrix)
     zero = jnp.zeros_like(factor[0][0])
     rows = [[factor[i][j] if j <= i else zero for j in range(k)] for i in range(k)]
@@ -137,10 +163,10 @@ def cholesky_lower(matrix):
 def cholesky_solve(factor, rhs):
     """x = (L L^T)^-1 b from the lower factor L (..., k, k) of `cholesky_lower`, for
     b (..., k) or (..., k, m): the two triangular substitutions, unrolled for
-    k <= `UNROLL_MAX` (else `jax.scipy.linalg.cho_solve`)."""
+    k <= `COLUMNS_MAX` (k^2 operations on rows of b; else `jax.scipy.linalg.cho_solve`)."""
     k = factor.shape[-1]
     vector = rhs.ndim == factor.ndim - 1
-    if k > UNROLL_MAX:
+    if k > COLUMNS_MAX:
         b = rhs[..., None] if vector else rhs
         x = jsl.cho_solve((factor, True), b)
         return x[..., 0] if vector else x
@@ -152,14 +178,15 @@ def cholesky_solve(factor, rhs):
 
 
 def spd_solve(matrix, rhs):
-    """x = A^-1 b for a symmetric positive definite A (..., k, k) and b (..., k):
-    `cholesky_lower` and `cholesky_solve` without forming L as an array (its entries
-    stay arrays of the batch, which XLA fuses best), unrolled for k <= `UNROLL_MAX`,
-    else `cho_solve`. Pure JAX; NaN where A is not positive definite (no check:
-    callers guarantee it)."""
+    """x = A^-1 b for a symmetric positive definite A (..., k, k) and b (..., k) or
+    (..., k, m): for k <= `UNROLL_MAX` and a vector b, `cholesky_lower` and
+    `cholesky_solve` without forming L as an array (its entries stay arrays of the
+    batch, which XLA fuses best); otherwise the two in turn (pure JAX up to
+    `COLUMNS_MAX`). NaN where A is not positive definite (no check: callers guarantee
+    it)."""
     k = matrix.shape[-1]
-    if k > UNROLL_MAX:
-        return jsl.cho_solve(jsl.cho_factor(matrix), rhs[..., None])[..., 0]
+    if k > UNROLL_MAX or rhs.ndim == matrix.ndim:
+        return cholesky_solve(cholesky_lower(matrix), rhs)
     rows = [rhs[..., i] for i in range(k)]
     return jnp.stack(_substitute(_factor_entries(matrix), rows), axis=-1)
 
@@ -208,6 +235,80 @@ def semidefinite_solve(matrix, rhs):
     for i in reversed(range(k)):
         y[i] = (z[i] - sum(factor[p][i] * y[p] for p in range(i + 1, k))) * inverse[i]
     return jnp.stack(y, axis=-1)
+
+
+def lu_solve(matrix, rhs):
+    """x = A^-1 b for a square A (..., k, k) and b (..., k) or (..., k, m), by Gaussian
+    elimination with partial pivoting (Golub & Van Loan, Matrix Computations, 4th ed.,
+    algorithm 3.4.1; backward stable with growth factor at most 2^(k-1), in practice
+    small: |E| <= c k eps rho |A|).
+
+    Column by column in pure JAX for k <= `COLUMNS_MAX` (`jnp.linalg.solve` above): at
+    step j the pivot is the largest |a_ij| among the rows not yet used, selected by a
+    one-hot mask rather than a row swap (no gather or scatter under vmap), and
+    eliminated from the other unused rows; back substitution then runs on the pivot
+    rows in the order chosen. Why not `jnp.linalg.solve`: one LAPACK call per matrix
+    under vmap, slower for small k, and jaxlib 0.10's batched kernels can deadlock a
+    2-core machine (`semidefinite_solve`). Inf or NaN where A is singular."""
+    k = matrix.shape[-1]
+    vector = rhs.ndim == matrix.ndim - 1
+    if k > COLUMNS_MAX:
+        return (
+            jnp.linalg.solve(matrix, rhs[..., None])[..., 0]
+            if vector
+            else jnp.linalg.solve(matrix, rhs)
+        )
+    a, b = matrix, rhs[..., None] if vector else rhs
+    unused = jnp.ones(matrix.shape[:-1], bool)
+    pivot_rows = []
+    for j in range(k):
+        column = a[..., :, j]
+        chosen = (
+            jnp.arange(k)
+            == jnp.argmax(jnp.where(unused, jnp.abs(column), -1.0), axis=-1)[..., None]
+        )
+        row_a = jnp.sum(jnp.where(chosen[..., None], a, 0.0), axis=-2)
+        row_b = jnp.sum(jnp.where(chosen[..., None], b, 0.0), axis=-2)
+        unused = unused & ~chosen
+        multipliers = jnp.where(unused, column, 0.0) / row_a[..., j : j + 1]
+        a = a - multipliers[..., :, None] * row_a[..., None, :]
+        b = b - multipliers[..., :, None] * row_b[..., None, :]
+        pivot_rows.append((row_a, row_b))
+    x = [None] * k
+    for j in reversed(range(k)):
+        row_a, value = pivot_rows[j]
+        for p in range(j + 1, k):
+            value = value - row_a[..., p : p + 1] * x[p]
+        x[j] = value / row_a[..., j : j + 1]
+    solution = jnp.stack(x, axis=-2)
+    return solution[..., 0] if vector else solution
+
+
+def condition_bound(matrix):
+    """cond_2(A) of a symmetric positive definite A (..., k, k), or an upper bound on it
+    within a factor k, without an eigenvalue decomposition (pure JAX, vmaps without
+    LAPACK):
+
+    - k <= 2: exact, from the closed-form eigenvalues l_max = t / 2 + sqrt(((a - c) / 2)^2
+      + b^2) and l_min = det / l_max (no cancellation): cond = l_max^2 / det;
+    - k > 2: cond_inf(A) = |A|_inf |A^-1|_inf (A^-1 by `spd_solve`), which bounds cond_2
+      from above since |B|_2 = rho(B) <= |B|_inf for symmetric B, and from below by
+      cond_2 / k (|B|_inf <= sqrt(k) |B|_2).
+
+    inf where A is singular or indefinite at working precision (a determinant or a
+    pivot <= 0)."""
+    k = matrix.shape[-1]
+    if k == 1:
+        return jnp.where(matrix[..., 0, 0] > 0, 1.0, jnp.inf)
+    if k == 2:
+        a, b, c = matrix[..., 0, 0], matrix[..., 0, 1], matrix[..., 1, 1]
+        largest = (a + c) / 2 + jnp.hypot((a - c) / 2, b)
+        det = a * c - b * b
+        return jnp.where(det > 0, largest**2 / jnp.where(det > 0, det, 1.0), jnp.inf)
+    inverse = spd_solve(matrix, jnp.broadcast_to(jnp.eye(k), matrix.shape))
+    norms = [jnp.max(jnp.sum(jnp.abs(m), axis=-1), axis=-1) for m in (matrix, inverse)]
+    bound = norms[0] * norms[1]
+    return jnp.where(jnp.isfinite(bound), bound, jnp.inf)
 
 
 def right_inverse_apply(jacobian, rhs, *, solution: bool = True):

@@ -62,6 +62,10 @@ def properties(chain, q, qd, tau, force):
         "M symmetric": (m, m.T),
         "M (CRBA) vs RNEA columns": (m, rnea_columns),
         "jacobian vs jacfwd(fk)": (chain.jacobian(q), jax.jacfwd(chain.fk)(q)),
+        "output_force_jacobian vs jacfwd(J^T f)": (
+            chain.output_force_jacobian(q, force),
+            jax.jacfwd(lambda p: chain.output_jacobian(p).T @ force)(q),
+        ),
         "jacobian6 angular vs rotation derivative": (
             chain.jacobian6(q)[3:] @ qd,
             _angular_velocity(chain, q, qd),

@@ -4,16 +4,21 @@ operational space controller.
 
 - fig4: `tlp_fig4.evaluate` (the five methods of Fig. 4 plus the three literal
   kinematic recipes, each torque's energy, noiseless and noisy hand acceleration)
-  over STATES states of `planar_family(n)`, n = 2..10, as the experiment runs it (one
-  state after another: vmapped, jaxlib 0.10's batched LAPACK kernels can deadlock,
-  `tlp_fig4._evaluate_batch`), jitted per manipulator;
-  the time after compilation (best of `rounds`), per manipulator and summed. Goal
-  (reported): the sum under FIG4_GOAL seconds at the seed's 50,000 states.
+  over STATES states of `planar_family(n)`, n = 2..10, as the experiment runs it
+  (`tlp_fig4.evaluate_database`: vmapped in chunks, every solve pure JAX), jitted per
+  manipulator; the time after compilation (best of `rounds`), per manipulator and
+  summed. Goal (reported): the sum under FIG4_GOAL seconds at the seed's 50,000
+  states.
 - step: the Panda from example-robot-data (`load_urdf`, hand tip), y = [p; p'] with
   point-mass dynamics (eq. 51) and R = I: `HierarchicalLowLevel.control` by the
   range-space solve ("constrained") and by the QP with the arm's torque bounds
   ("qp", cold start), against `operational_space_torque`, at batch 1 and 4096, vmapped
   and jitted; microseconds per state.
+- solves: the pure-JAX small solves the fig4 evaluation runs on (`reachkit._linalg`:
+  `spd_solve`, Cholesky; `lu_solve`, pivoted LU), vmapped over a batch of random k x k
+  systems, against `jnp.linalg.solve` (LAPACK) mapped over the same batch one system
+  after another (`lax.map`: the way LAPACK is safe here, jaxlib 0.10's batched kernels
+  can deadlock a 2-core machine); microseconds per system and the ratio.
 
 The machine is shared: only the printed times and ratios are compared, never asserted.
 """
@@ -29,12 +34,15 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import plants
+from .._linalg import lu_solve, spd_solve
 from ..control.baselines import operational_space_torque
 from ..control.hierarchical import HierarchicalLowLevel, point_mass_dynamics
-from ..experiments.todorov_li_pan.tlp_fig4 import _evaluate_batch
+from ..experiments.todorov_li_pan.tlp_fig4 import evaluate_database
 from .composition import alternating_best_times
 
 STATES = 50_000  # the seed's database per manipulator
+SOLVE_SIZES = (2, 7, 10)
+SOLVE_BATCH = 4096
 DOFS = tuple(range(2, 11))
 FIG4_GOAL = 10.0  # s, the issue's goal for the 9 manipulators after compilation
 BATCHES = (1, 4096)
@@ -45,6 +53,14 @@ class Fig4Row:
     dof: int
     states: int
     seconds: float  # after compilation, best of rounds
+
+
+@dataclass(frozen=True)
+class SolveRow:
+    k: int
+    solver: str  # "spd_solve" or "lu_solve"
+    ours: float  # s per system, vmapped pure JAX
+    lapack: float  # s per system, jnp.linalg.solve one system after another
 
 
 @dataclass(frozen=True)
@@ -76,7 +92,7 @@ def fig4_rows(states: int = STATES, dofs=DOFS, rounds: int = 2) -> list[Fig4Row]
         chain = plants.planar_family(n)
         args = database(n, states)
         best = alternating_best_times(
-            {"fig4": lambda c=chain, a=args: _evaluate_batch(c, *a)}, rounds
+            {"fig4": lambda c=chain, a=args: evaluate_database(c, *a)}, rounds
         )
         rows.append(Fig4Row(n, states, best["fig4"]))
     return rows
@@ -129,17 +145,45 @@ def _states(arm, batch: int):
     return q, qd, jnp.asarray(rng.uniform(-1, 1, (batch, 3)))
 
 
+def solve_rows(sizes=SOLVE_SIZES, batch: int = SOLVE_BATCH, rounds: int = 5) -> list[SolveRow]:
+    """The small solves per system (module docstring): SPD systems A = X X^T + I for
+    `spd_solve`, general ones (random normal) for `lu_solve`."""
+    lapack = jax.jit(lambda a, b: jax.lax.map(lambda ab: jnp.linalg.solve(*ab), (a, b)))
+    solvers = {"spd_solve": jax.jit(jax.vmap(spd_solve)), "lu_solve": jax.jit(jax.vmap(lu_solve))}
+    rng = np.random.default_rng(0)
+    rows = []
+    for k in sizes:
+        X = rng.normal(size=(batch, k, k))
+        systems = {"spd_solve": X @ np.swapaxes(X, 1, 2) + np.eye(k), "lu_solve": X}
+        b = jnp.asarray(rng.normal(size=(batch, k)))
+        for name, solve in solvers.items():
+            A = jnp.asarray(systems[name])
+            calls = {
+                "ours": functools.partial(solve, A, b),
+                "lapack": functools.partial(lapack, A, b),
+            }
+            best = alternating_best_times(calls, rounds)
+            rows.append(SolveRow(k, name, best["ours"] / batch, best["lapack"] / batch))
+    return rows
+
+
 @dataclass(frozen=True)
 class Rows:
     fig4: list[Fig4Row]
     steps: list[StepRow]
+    solves: list[SolveRow]
 
 
 def measure(quick: bool = False) -> Rows:
-    """fig4 at 50,000 states (quick: 1,000, n = 2, 3) and the step rows (quick: batch 1, 64)."""
+    """fig4 at 50,000 states (quick: 1,000, n = 2, 3), the step rows (quick: batch 1,
+    64) and the solve rows (quick: k = 2, 7 at batch 64)."""
     if quick:
-        return Rows(fig4_rows(1_000, (2, 3), rounds=1), step_rows((1, 64), rounds=1))
-    return Rows(fig4_rows(), step_rows())
+        return Rows(
+            fig4_rows(1_000, (2, 3), rounds=1),
+            step_rows((1, 64), rounds=1),
+            solve_rows((2, 7), 64, rounds=1),
+        )
+    return Rows(fig4_rows(), step_rows(), solve_rows())
 
 
 def report(rows: Rows, console) -> None:
@@ -176,3 +220,18 @@ def report(rows: Rows, console) -> None:
             f"{r.qp / r.operational_space:.2f}",
         )
     console.print(step)
+    solves = Table(
+        title="Small solves, pure JAX vmapped vs jnp.linalg.solve (LAPACK) one system "
+        "after another, microseconds per system"
+    )
+    for column in ("k", "solver", "pure JAX", "LAPACK", "ratio"):
+        solves.add_column(column, justify="right")
+    for r in rows.solves:
+        solves.add_row(
+            str(r.k),
+            r.solver,
+            f"{1e6 * r.ours:.3f}",
+            f"{1e6 * r.lapack:.3f}",
+            f"{r.ours / r.lapack:.3f}",
+        )
+    console.print(solves)

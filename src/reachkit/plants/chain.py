@@ -470,6 +470,22 @@ class Chain(AbstractMechanicalPlant):
         """Jacobian of the task output y = fk(q)[task_axes], shape (ny, n)."""
         return self.jacobian(q)[jnp.asarray(self.task_axes)]
 
+    def output_force_jacobian(self, q: Array, force: Array) -> Array:
+        """d/dq (J(q)^T f) (n, n) of the task output's Jacobian J for a hand force f (ny,)
+        held fixed: the joint stiffness a constant hand force adds (impedance control,
+        Todorov-Li-Pan eq. 56). It is the Hessian of f . y(q), so symmetric.
+
+        In closed form from the joint axes, not by forward-mode autodiff through J (n
+        tangents, several times slower batched): the linear column of joint i, J_i =
+        w_i x (p - o_i) + (1 - r_i) a_i with w_i = r_i a_i its angular column (r_i = 1
+        for a revolute joint), has dJ_i/dq_j = w_m x J_M with m = min(i, j), M = max(i,
+        j) (a revolute joint m rotates J_M's column rigidly; a prismatic joint rotates
+        nothing), so entry (i, j) is f . (w_m x J_M) = (f x w_m) . J_M."""
+        _, linear, angular = self._tip_and_columns(q)
+        f = jnp.zeros(3).at[jnp.asarray(self.task_axes)].set(force)
+        pairs = jnp.cross(f, angular) @ linear.T  # (m, M) -> (f x w_m) . J_M
+        return jnp.triu(pairs) + jnp.triu(pairs, 1).T
+
     def jdot_qdot(self, q: Array, qd: Array) -> Array:
         """The velocity-product acceleration Jdot(q, qd) qd of the end effector, (3,) [m/s^2].
 

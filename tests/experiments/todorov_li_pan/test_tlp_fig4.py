@@ -19,7 +19,7 @@ ID = "tlp-fig4"
 CHECK_NAMES = {
     "every index finite",
     "noiseless residual away from singular states [m/s^2]",
-    "the literal kinematic recipe misses by Jdot qd [m/s^2]",
+    "the literal kinematic recipe misses by Jdot qd (in round-off allowances)",
     "all methods identical at 2 DOF (relative torque difference)",
     "energy: hierarchical < operational space < kinematic (means)",
     "error: hierarchical < operational space < kinematic (means)",

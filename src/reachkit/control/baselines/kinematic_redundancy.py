@@ -23,10 +23,10 @@ gives p''* exactly. Both are provided (`compensated`).
 
 from __future__ import annotations
 
-import jax
 import jax.numpy as jnp
 from jax import Array
 
+from ..._linalg import lu_solve, spd_solve
 from ...plants.chain import Chain
 from .operational_space import HandTerms, hand_terms
 
@@ -42,9 +42,8 @@ def impedance_weight(chain: Chain, q, rest) -> Array:
     """W(q) = I - d/dq (J(q)^T f) of eq. (56), f = (J^T)^+ (q0 - q) held fixed (module
     docstring); q, rest (n,) [rad]."""
     J = chain.output_jacobian(q)
-    force = jnp.linalg.solve(J @ J.T, J @ (rest - q))  # (J^T)^+ (q0 - q), J of full rank
-    stiffness = jax.jacfwd(lambda p: chain.output_jacobian(p).T @ force)(q)
-    return jnp.eye(chain.nq) - stiffness
+    force = spd_solve(J @ J.T, J @ (rest - q))  # (J^T)^+ (q0 - q), J of full rank
+    return jnp.eye(chain.nq) - chain.output_force_jacobian(q, force)
 
 
 def kinematic_weight(chain: Chain, q, method: str, rest=None) -> Array:
@@ -63,18 +62,20 @@ def joint_velocity(
     chain: Chain, q, hand_velocity, method: str, *, rest=None, damping=DAMPING, terms=None
 ):
     """qd* (n,) [rad/s] for the desired hand velocity (m,) [m/s]: J_W^+ p'* (eq. 55) by
-    solves (W need not be symmetric: the impedance weight is not in general), or damped
-    least squares (terms: `hand_terms` if at hand)."""
+    solves (Cholesky for the positive definite weights; pivoted LU for the impedance
+    weight, symmetric but indefinite in general), or damped least squares (terms: `hand_terms`
+    if at hand). Pure JAX solves (`reachkit._linalg`), so it vmaps without LAPACK."""
     J = chain.output_jacobian(q) if terms is None else terms.J
     if method == "damped_least_squares":
         gram = J @ J.T + damping**2 * jnp.eye(J.shape[0])
-        return J.T @ jnp.linalg.solve(gram, hand_velocity)
-    if method == "dynamically_consistent" and terms is not None:
-        W = terms.M
-    else:
-        W = kinematic_weight(chain, q, method, rest)
-    w_inv_jt = jnp.linalg.solve(W, J.T)
-    return w_inv_jt @ jnp.linalg.solve(J @ w_inv_jt, hand_velocity)
+        return J.T @ spd_solve(gram, hand_velocity)
+    if method == "moore_penrose":
+        return J.T @ spd_solve(J @ J.T, hand_velocity)
+    if method == "dynamically_consistent":
+        w_inv_jt = spd_solve(chain.mass_matrix(q) if terms is None else terms.M, J.T)
+        return w_inv_jt @ spd_solve(J @ w_inv_jt, hand_velocity)
+    w_inv_jt = lu_solve(kinematic_weight(chain, q, method, rest), J.T)
+    return w_inv_jt @ lu_solve(J @ w_inv_jt, hand_velocity)
 
 
 def kinematic_torque(

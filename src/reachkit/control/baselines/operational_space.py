@@ -24,6 +24,7 @@ from typing import NamedTuple
 import jax.numpy as jnp
 from jax import Array
 
+from ..._linalg import spd_solve
 from ...plants.chain import Chain
 from ..hierarchical.redundancy import weighted_pseudo_inverse
 
@@ -52,7 +53,7 @@ def hand_terms(chain: Chain, q, qd) -> HandTerms:
 def hand_acceleration(terms: HandTerms, tau) -> Array:
     """p'' = J M^-1 (tau - n) + Jdot qd (m,) [m/s^2] of the arm under tau (n,) (or a stack
     (k, n) -> (k, m)): the forward dynamics of eq. (43) seen at the hand."""
-    qdd = jnp.linalg.solve(terms.M, (jnp.atleast_2d(tau) - terms.bias).T).T
+    qdd = spd_solve(terms.M, (jnp.atleast_2d(tau) - terms.bias).T).T
     return (qdd @ terms.J.T + terms.jdot_qd).reshape(jnp.shape(tau)[:-1] + (-1,))
 
 
@@ -60,8 +61,8 @@ def operational_space_torque(chain: Chain, q, qd, pdd, terms: HandTerms | None =
     """Eq. (45): tau (n,) [N m] = J^T Lambda (p''* - Jdot qd) + n for the desired hand
     acceleration pdd (m,) [m/s^2] at q, qd (n,) (terms: `hand_terms` if at hand)."""
     J, M, jdot_qd, bias = hand_terms(chain, q, qd) if terms is None else terms
-    m_inv_jt = jnp.linalg.solve(M, J.T)
-    force = jnp.linalg.solve(J @ m_inv_jt, pdd - jdot_qd)  # Lambda (p''* - Jdot qd)
+    m_inv_jt = spd_solve(M, J.T)
+    force = spd_solve(J @ m_inv_jt, pdd - jdot_qd)  # Lambda (p''* - Jdot qd)
     return J.T @ force + bias
 
 
@@ -70,8 +71,8 @@ def hierarchical_torque(chain: Chain, q, qd, pdd, terms: HandTerms | None = None
     hand acceleration pdd (m,) [m/s^2]: the hierarchical low level of y = [p; p'] with
     point-mass dynamics (eq. 51) and R = I (terms: `hand_terms` if at hand)."""
     J, M, jdot_qd, bias = hand_terms(chain, q, qd) if terms is None else terms
-    jm = jnp.linalg.solve(M.T, J.T).T  # J M^-1
-    return weighted_pseudo_inverse(jm, jnp.eye(chain.nq)) @ (pdd - jdot_qd + jm @ bias)
+    jm = spd_solve(M, J.T).T  # J M^-1 (M symmetric)
+    return jm.T @ spd_solve(jm @ jm.T, pdd - jdot_qd + jm @ bias)  # (J M^-1)^+ (...)
 
 
 def eq54_forms(chain: Chain, q, qd, pdd) -> tuple[Array, Array]:
@@ -79,7 +80,7 @@ def eq54_forms(chain: Chain, q, qd, pdd) -> tuple[Array, Array]:
     two torques, to check the identities (J M^-1)^+ = M J_{M^2}^+ and J^T Lambda =
     M J_M^+ against eqs. (45) and (53)."""
     J, M, jdot_qd, bias = hand_terms(chain, q, qd)
-    jm = jnp.linalg.solve(M.T, J.T).T
+    jm = spd_solve(M, J.T).T
     accel = pdd - jdot_qd
     os_form = M @ weighted_pseudo_inverse(J, M) @ accel + bias
     hierarchical = M @ weighted_pseudo_inverse(J, M @ M) @ accel

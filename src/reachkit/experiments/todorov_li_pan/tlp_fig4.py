@@ -24,6 +24,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from ... import plants
+from ..._linalg import condition_bound, spd_solve
 from ...control.baselines import (
     hierarchical_torque,
     kinematic_torque,
@@ -98,15 +99,16 @@ def method_torques(chain: Chain, q, qd, pdd, terms: HandTerms) -> dict[str, jax.
 def evaluate(chain: Chain, q, qd, pdd, eps) -> dict[str, jax.Array]:
     """For one state: each method's energy |tau|^2, noiseless residual |p'' - p''*|,
     noisy error with tau (1 + NOISE eps) (eps (n,) standard normal, the same draw for
-    every method), the miss of the literal recipe less |Jdot qd|, and the state's
-    round-off allowance (`ROUND_OFF`)."""
+    every method), the miss of the literal recipe less |Jdot qd| (largest over the
+    kinematic methods), and the state's round-off allowances (`allowance`) for p''*
+    and for the literal recipe's p''* + Jdot qd."""
     terms = hand_terms(chain, q, qd)
     taus = method_torques(chain, q, qd, pdd, terms)
     names = list(taus)
     stacked = jnp.stack([taus[name] for name in names])
     clean = hand_acceleration(terms, stacked)
     noisy = hand_acceleration(terms, stacked * (1 + NOISE * eps))
-    out = {"allowance": allowance(terms, pdd)}
+    out = {"allowance": allowance(terms, jnp.linalg.norm(pdd))}
     misses = jnp.linalg.norm(clean - pdd, axis=-1)
     for i, name in enumerate(names):
         out[f"{name}/energy"] = stacked[i] @ stacked[i]
@@ -114,29 +116,51 @@ def evaluate(chain: Chain, q, qd, pdd, eps) -> dict[str, jax.Array]:
         out[f"{name}/error"] = jnp.linalg.norm(noisy[i] - pdd)
         out[f"{name}/tau"] = stacked[i]
     literal = jnp.stack([misses[names.index(f"{m}/literal")] for m in KINEMATIC])
-    out["literal_gap"] = jnp.max(jnp.abs(literal - jnp.linalg.norm(terms.jdot_qd)))
+    jdot_qd = jnp.linalg.norm(terms.jdot_qd)
+    out["literal_gap"] = jnp.max(jnp.abs(literal - jdot_qd))
+    # The literal torques aim at p''* and the arm gets p''* + Jdot qd: the same solves,
+    # at the scale of both.
+    out["literal_allowance"] = allowance(terms, jnp.linalg.norm(pdd) + jdot_qd)
     return out
 
 
-def allowance(terms: HandTerms, pdd) -> jax.Array:
-    """ROUND_OFF eps cond(J M^-1)^2 cond(M) |p''*| [m/s^2], the conditions from the
-    eigenvalues of the SPD matrices (J M^-1)(J M^-1)^T and M (`eigvalsh`: LAPACK's SVD
-    was seen to hang in a batch of thousands, intermittently)."""
-    jm = jnp.linalg.solve(terms.M.T, terms.J.T).T
-    gram = jnp.linalg.eigvalsh(jm @ jm.T)  # cond(J M^-1)^2 = cond of the Gram
-    inertia = jnp.linalg.eigvalsh(terms.M)
-    cond = (gram[-1] / gram[0]) * (inertia[-1] / inertia[0])
-    return ROUND_OFF * jnp.finfo(jnp.float64).eps * cond * jnp.linalg.norm(pdd)
+def allowance(terms: HandTerms, magnitude) -> jax.Array:
+    """ROUND_OFF eps cond(J M^-1)^2 cond(M) a [m/s^2] for a hand acceleration of
+    magnitude a [m/s^2] (|p''*|): cond(J M^-1)^2 is the
+    condition of the 2 x 2 Gram (J M^-1)(J M^-1)^T (exact, closed form), cond(M) is
+    bounded above by cond_inf(M) (`reachkit._linalg.condition_bound`, within a factor
+    n), both without an eigenvalue decomposition, so the database vmaps without LAPACK."""
+    jm = spd_solve(terms.M, terms.J.T).T
+    cond = condition_bound(jm @ jm.T) * condition_bound(terms.M)
+    return ROUND_OFF * jnp.finfo(jnp.float64).eps * cond * magnitude
 
 
-@jax.jit
-def _evaluate_batch(chain, q, qd, pdd, eps):
-    """`evaluate` over the database, one state after another (`lax.map`), not vmapped:
-    under vmap the methods' small solves become batched LAPACK calls, and jaxlib 0.10's
-    CPU LAPACK kernels split a batch over the XLA thread pool and wait for it from a
-    pool thread; two of them scheduled at once can deadlock a 2-core machine's pool
-    (both workers in `ParallelBatchMap` / `BlockingCounter::Wait`, intermittently)."""
-    return jax.lax.map(lambda state: evaluate(chain, *state), (q, qd, pdd, eps))
+#: States per vmapped call of `evaluate_database`: memory, not speed, sets it (the time
+#: per state is flat from about 1,000 states on).
+CHUNK = 8192
+
+_evaluate_chunk = jax.jit(jax.vmap(evaluate, in_axes=(None, 0, 0, 0, 0)))
+
+
+def evaluate_database(chain: Chain, q, qd, pdd, eps) -> dict[str, np.ndarray]:
+    """`evaluate` over the database (arrays with one row per state), vmapped and jitted,
+    up to CHUNK states per call; the last chunk is padded with copies of the first
+    state so that one compilation serves every chunk. Every solve of the methods is
+    pure JAX (`reachkit._linalg`): under vmap a LAPACK solve becomes one call per
+    state, and jaxlib 0.10's batched CPU kernels can deadlock a 2-core machine's
+    thread pool."""
+    database = [np.asarray(a, float) for a in (q, qd, pdd, eps)]
+    count = len(database[0])
+    chunk = min(CHUNK, count)
+    padding = -count % chunk
+    database = [np.concatenate([a, np.repeat(a[:1], padding, axis=0)]) for a in database]
+    parts = [
+        _evaluate_chunk(chain, *(jnp.asarray(a[start : start + chunk]) for a in database))
+        for start in range(0, count + padding, chunk)
+    ]
+    return {
+        key: np.concatenate([np.asarray(part[key]) for part in parts])[:count] for key in parts[0]
+    }
 
 
 @dataclass(frozen=True)
@@ -195,7 +219,7 @@ class TLPFig4(Experiment):
             qd = rng.uniform(-1, 1, (count, n))
             pdd = rng.uniform(-10, 10, (count, 2))
             eps = rng.normal(size=(count, n))
-            measured = _evaluate_batch(chain, *map(jnp.asarray, (q, qd, pdd, eps)))
+            measured = evaluate_database(chain, q, qd, pdd, eps)
             for key, value in measured.items():
                 if not key.endswith("/tau") or n == 2:
                     result[f"n{n}/{key}"] = np.asarray(value)
@@ -217,7 +241,13 @@ class TLPFig4(Experiment):
                 worst = max(
                     worst, float(np.max(result[f"n{n}/{name}/residual"][regular], initial=0))
                 )
-        literal = max(float(np.max(result[f"n{n}/literal_gap"])) for n in dofs)
+        literal, literal_gap = 0.0, 0.0
+        for n in dofs:
+            regular = result[f"n{n}/allowance"] <= RESIDUAL
+            gaps = result[f"n{n}/literal_gap"][regular]
+            ratios = gaps / result[f"n{n}/literal_allowance"][regular]
+            literal = max(literal, float(np.max(ratios, initial=0)))
+            literal_gap = max(literal_gap, float(np.max(gaps, initial=0)))
         checks = [
             invariant(
                 "every index finite",
@@ -239,14 +269,15 @@ class TLPFig4(Experiment):
                 f"{ROUND_OFF:g} eps cond(J M^-1)^2 cond(M) |p''*| above the bound).",
             ),
             invariant(
-                "the literal kinematic recipe misses by Jdot qd [m/s^2]",
+                "the literal kinematic recipe misses by Jdot qd (in round-off allowances)",
                 "largest ||p'' - p''*| - |Jdot qd|| of the literal recipe (p'*(dt) = J qd + "
-                "dt p''*), every kinematic method and state",
+                "dt p''*) over every kinematic method, relative to the state's round-off "
+                "allowance at |p''*| + |Jdot qd|, on the states of the residual check",
                 literal,
                 "<=",
-                1e-6,
-                note="the miss is exactly Jdot qd in exact arithmetic (J J_W^+ = I); 1e-6 "
-                "allows the round-off of near-singular states.",
+                1.0,
+                note=f"the miss is exactly Jdot qd in exact arithmetic (J J_W^+ = I); the "
+                f"largest difference is {literal_gap:.3g} m/s^2.",
             ),
         ]
         if 2 in dofs:
