@@ -39,26 +39,37 @@ def check_positive(name: str, value) -> None:
         raise ValueError(f"{name} must be positive, got {np.asarray(value)!r}")
 
 
+#: Symmetry and semidefiniteness tolerance of `check_symmetric_positive_definite`,
+#: relative to a matrix's largest entry (at least 1): about 4,500 eps, above the
+#: round-off c n eps |A| of forming a product such as L L^T (the eigenvalues of a
+#: computed low-rank L L^T can be slightly negative) for n up to a few hundred.
+PSD_RTOL = 1e-12
+
+
 def check_symmetric_positive_definite(name: str, matrices, *, semi: bool = False) -> None:
-    """Raise ValueError unless each matrix of the stack is symmetric positive (semi)definite."""
+    """Raise ValueError unless `matrices` (n, n), or each matrix of a stack (..., n, n)
+    (named `name[k]` in the message), is symmetric and positive definite (semi:
+    positive semidefinite), both to PSD_RTOL max(1, |A|_max): |A - A^T| below it
+    entrywise, the eigenvalues above 0 (definite) or above minus it (semidefinite).
+    A stack is checked in one batched `eigvalsh` (a horizon of thousands of knots),
+    not matrix by matrix; traced values are not checked."""
     if not is_concrete(matrices):
         return
-    stack = np.asarray(matrices, dtype=float).reshape((-1,) + np.shape(matrices)[-2:])
-    # One batched test for the whole stack (a horizon of thousands of knots), with
-    # np.allclose's tolerances per matrix.
-    scale = np.maximum(1.0, np.abs(stack).max(axis=(1, 2), initial=0.0))
-    transposed = np.swapaxes(stack, 1, 2)
-    asymmetric = ~np.all(
-        np.isclose(stack, transposed, atol=1e-12 * scale[:, None, None]), axis=(1, 2)
+    matrix = np.asarray(matrices, dtype=float)
+    stack = matrix.reshape((-1,) + matrix.shape[-2:])
+    tolerance = PSD_RTOL * np.maximum(1.0, np.abs(stack).max(axis=(1, 2), initial=0.0))
+    asymmetric = np.any(
+        np.abs(stack - np.swapaxes(stack, 1, 2)) > tolerance[:, None, None], axis=(1, 2)
     )
     eig = np.linalg.eigvalsh(stack)
     smallest = eig.min(axis=1, initial=np.inf)
-    failing = asymmetric | ((smallest < 0) if semi else (smallest <= 0))
+    failing = asymmetric | ((smallest < -tolerance) if semi else (smallest <= 0))
     for k in np.flatnonzero(failing)[:1]:
+        label = name if matrix.ndim == 2 else f"{name}[{k}]"
         if asymmetric[k]:
-            raise ValueError(f"{name}[{k}] must be symmetric, got {stack[k].tolist()}")
+            raise ValueError(f"{label} must be symmetric, got {stack[k].tolist()}")
         kind = "positive semidefinite" if semi else "positive definite"
-        raise ValueError(f"{name}[{k}] must be {kind}; its eigenvalues are {eig[k].tolist()}")
+        raise ValueError(f"{label} must be {kind}; its eigenvalues are {eig[k].tolist()}")
 
 
 def check_limits(lower, upper) -> None:

@@ -1,7 +1,8 @@
 """High-level model fitting (Todorov-Li-Pan eqs. 32-35, 58): exact recovery of known
 linear models and quadratic costs from noiseless data, the two variance-explained
 conventions on noisy data, and eq. (35)'s infinitesimal check against the linear case
-(eq. 36) in closed form."""
+(eq. 36) in closed form; eq. (58)'s hand model from data, and section 3.4's refit
+loop."""
 
 from __future__ import annotations
 
@@ -13,10 +14,13 @@ import pytest
 from reachkit import plants
 from reachkit.control.hierarchical import (
     fit_dynamics,
+    fit_hand_model,
     fit_quadratic_cost,
+    hand_model_data,
     least_squares_fit,
     null_space_basis,
     passive_mismatch,
+    refit,
 )
 from reachkit.plants import LinearPlant
 
@@ -256,3 +260,84 @@ def test_pooled_variance_explained_is_the_share_of_the_total_sum_of_squares():
     )
     with pytest.raises(ValueError, match="targets must have shape"):
         pooled_variance_explained(fit, np.ones((200, 3)))
+
+
+def test_hand_model_recovers_an_affine_second_order_model_and_its_cost():
+    """Eq. (58) with a constant term: data from p'' = F y + f0 + G v~ and r = v~^T R v~
+    exactly give back F, f0, G and R, all variance explained, and the model's y' =
+    [p'; p'']. Least squares on exact data: error below c eps cond(features) times the
+    coefficients' size, c = 64."""
+    rng = np.random.default_rng(4)
+    F, f0, G = rng.normal(size=(2, 4)), rng.normal(size=2), rng.normal(size=(2, 2))
+    root = rng.normal(size=(2, 2))
+    R = root @ root.T + np.eye(2)
+    y, force = rng.normal(size=(300, 4)), rng.normal(size=(300, 2))
+    data = {
+        "y": y,
+        "force": force,
+        "pdd": y @ F.T + f0 + force @ G.T,
+        "r": np.einsum("ni,ij,nj->n", force, R, force),
+    }
+    model = fit_hand_model(data, affine=True)
+    features = np.concatenate([y, np.ones((300, 1)), force], 1)
+    tol = 64 * EPS * np.linalg.cond(features) * max(np.abs(F).max(), np.abs(G).max(), 1.0)
+    system = model.dynamics
+    np.testing.assert_allclose(np.asarray(system.G_matrix)[2:], G, rtol=0, atol=tol)
+    np.testing.assert_allclose(np.asarray(system.F)[2:], F, rtol=0, atol=tol)
+    np.testing.assert_allclose(np.asarray(system.f0)[2:], f0, rtol=0, atol=tol)
+    np.testing.assert_allclose(np.asarray(system.F)[:2], np.eye(4)[2:], rtol=0, atol=0)
+    products = np.stack([force[:, 0] ** 2, force[:, 0] * force[:, 1], force[:, 1] ** 2], 1)
+    np.testing.assert_allclose(
+        model.R, R, rtol=0, atol=64 * EPS * np.linalg.cond(products) * np.abs(R).max()
+    )
+    assert model.stats["pdd_explained"] == pytest.approx(1.0, abs=1e-12)
+    assert model.stats["R_min_eigenvalue"] == pytest.approx(np.linalg.eigvalsh(R).min(), rel=1e-9)
+    without = fit_hand_model(data, affine=False)  # eq. (58) as printed: f0 unexplained
+    assert without.stats["pdd_explained"] < model.stats["pdd_explained"]
+    assert np.all(np.asarray(without.dynamics.f0) == 0)
+
+
+def test_hand_model_data_is_the_forward_dynamics_at_the_hand():
+    """y = [p; J qd], p'' = J M^-1 (tau - n) + Jdot qd (the chain's forward dynamics),
+    v~ = (J J^T)^-1 J tau and r = weight |tau|^2 for samples of the 2-link arm, to the
+    round-off of the M solve (64 eps cond(M) of the accelerations' size)."""
+    arm = plants.planar_family(2, gravity=9.81)
+    rng = np.random.default_rng(5)
+    states = np.concatenate([rng.uniform(-3, 3, (6, 2)), rng.uniform(-1, 1, (6, 2))], 1)
+    torques = rng.normal(size=(6, 2))
+    data = hand_model_data(arm, states, torques, 0.5)
+    for x, tau, y, pdd, force, r in zip(
+        states, torques, data["y"], data["pdd"], data["force"], data["r"], strict=True
+    ):
+        q, qd = x[:2], x[2:]
+        J = np.asarray(arm.output_jacobian(q))
+        qdd = np.asarray(arm.forward_dynamics(q, qd, tau))
+        expected = J @ qdd + np.asarray(arm.output_jdot_qdot(q, qd))
+        cond = np.linalg.cond(np.asarray(arm.mass_matrix(q)))
+        np.testing.assert_allclose(y, np.concatenate([arm.output(x), J @ qd]), rtol=1e-14)
+        scale = np.abs(J).max() * np.abs(qdd).max() + np.abs(expected).max()
+        np.testing.assert_allclose(pdd, expected, rtol=0, atol=64 * EPS * cond * scale)
+        np.testing.assert_allclose(J.T @ force, tau, rtol=0, atol=64 * EPS * np.linalg.cond(J) ** 2)
+        assert r == pytest.approx(0.5 * tau @ tau, rel=4 * EPS)
+
+
+def test_refit_runs_count_rounds_and_stops_where_no_model_is_fitted():
+    """Section 3.4's loop: each round fits to the last trajectory and runs the new model;
+    a fit that returns None ends it; a negative count is refused."""
+    fitted, ran = [], []
+
+    def fit(trajectory):
+        fitted.append(trajectory)
+        return None if trajectory >= 3 else trajectory + 0.5
+
+    def run(model):
+        ran.append(model)
+        return int(model + 0.5)
+
+    rounds = refit(fit, run, 0, count=10)
+    assert rounds == [(0.5, 1), (1.5, 2), (2.5, 3)]
+    assert fitted == [0, 1, 2, 3] and ran == [0.5, 1.5, 2.5]
+    assert refit(fit, run, 0, count=2) == [(0.5, 1), (1.5, 2)]
+    assert refit(fit, run, 0, count=0) == []
+    with pytest.raises(ValueError, match="count must be an integer >= 0"):
+        refit(fit, run, 0, count=-1)

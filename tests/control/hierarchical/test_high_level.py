@@ -1,7 +1,8 @@
 """The LQ high level of eq. (59) composed with the low level: on a point mass the low
 level makes the plant the high-level model exactly, so the simulated hierarchy's cost
 is the LQ optimum's cost-to-go; on a 2-link arm with gravity (an affine fitted model)
-the hierarchy reaches its target; validation."""
+the hierarchy reaches its target; the linear hierarchy's gains (section 5.3, eq. 62);
+validation."""
 
 from __future__ import annotations
 
@@ -10,12 +11,15 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+import control
 from reachkit import plants
 from reachkit.control import hierarchy
 from reachkit.control.hierarchical import (
     HierarchicalLowLevel,
     LinearHighLevelDynamics,
     LQHighLevel,
+    composed_gain,
+    integrator_lqr_gain,
     point_mass_dynamics,
 )
 from reachkit.sim import Task, simulate
@@ -78,3 +82,34 @@ def test_validation():
         LQHighLevel("point mass", np.eye(2))
     with pytest.raises(ValueError, match="rows"):
         LQHighLevel(dynamics, np.eye(2), rows=(0, 7)).solve(jnp.zeros(2))
+
+
+#: The scalar closed form and python-control's Schur-method DARE: a few dozen rounded
+#: operations each.
+DARE_ROUND_OFF = 90 * np.finfo(float).eps
+
+
+def test_integrator_lqr_gain_against_python_control():
+    """g of the scalar DARE's closed form against control.dlqr (u = -L x: g = -L), and
+    its continuous-time limit -1/sqrt(r) (|g + 1/sqrt(r)| <= O(dt / r) as dt -> 0)."""
+    for dt, r in ((0.01, 36.8), (0.001, 2.0), (0.02, 1e-3)):
+        L, _, _ = control.dlqr(np.eye(1), dt * np.eye(1), np.eye(1), r * np.eye(1))
+        assert integrator_lqr_gain(dt, r) == pytest.approx(-float(L[0, 0]), rel=DARE_ROUND_OFF)
+    r = 4.0
+    gaps = [abs(integrator_lqr_gain(dt, r) + 1 / np.sqrt(r)) for dt in (1e-2, 1e-3)]
+    assert gaps[1] < gaps[0] / 5  # first order in dt
+    with pytest.raises(ValueError, match="dt and r must be positive"):
+        integrator_lqr_gain(0.0, 1.0)
+
+
+def test_composed_gain_is_the_closed_loop_of_the_three_levels():
+    """Eq. (62): u = K (g (H x)) for every x (a scalar g and a matrix g), to the round-off
+    of the products; shapes that do not chain are refused."""
+    rng = np.random.default_rng(0)
+    K, H, x = rng.normal(size=(3, 2)), rng.normal(size=(2, 5)), rng.normal(size=5)
+    for g in (-1.5, rng.normal(size=(2, 2))):
+        direct = K @ (np.asarray(g) * np.eye(2) if np.ndim(g) == 0 else g) @ (H @ x)
+        np.testing.assert_allclose(composed_gain(K, g, H) @ x, direct, rtol=1e-14, atol=1e-14)
+    assert composed_gain(np.ones(3), 2.0, np.ones(4)).shape == (3, 4)
+    with pytest.raises(ValueError, match="must chain"):
+        composed_gain(K, np.ones((2, 3)), H)

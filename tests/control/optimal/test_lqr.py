@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 
 import control
 import reachkit  # noqa: F401  (enables float64)
-from reachkit.control.optimal import DiscreteLQ, continuous_lqr, discrete_lqr
+from reachkit.control.optimal import DiscreteLQ, continuous_lqr, discrete_lqr, stationary_lqr
 
 EPS = np.finfo(float).eps
 GRID = 11  # output times of the continuous solves: one compilation for all the tests
@@ -251,6 +251,54 @@ def test_status_reports_a_failed_factorization_inside_jit():
 
     assert bool(ok(jnp.eye(1)))
     assert not bool(ok(-jnp.eye(1)))
+
+
+def test_stationary_lqr_is_dlqr_and_serves_uncontrollable_constant_states():
+    """Controllable (A, B): the first knot equals `control.dlqr`'s gain to the bound of
+    the test above (the horizon 300 contracts the initial error below round-off), and
+    the reported change is that small too. With a constant state appended (x = [x_c;
+    1], A = [[A_c, a], [0, 1]]: an uncontrollable mode of eigenvalue 1, outside a DARE
+    solver's assumptions) and Q = 0 on it, the law on x_c is the same gain and the
+    constant's column steers to the least-cost steady state: L [x_c*; 1] = u* with
+    x_c* = A_c x_c* + a + B u*, checked with the steady state from the KKT system of
+    min x'Qx + u'Ru."""
+    rng = np.random.default_rng(3)
+    A, B = random_system(rng, 3, 2)
+    Q, R = random_psd(rng, 3) + np.eye(3), random_psd(rng, 2) + np.eye(2)
+    K, _, _ = control.dlqr(A, B, Q, R)
+    result = stationary_lqr(A, B, Q, R, 300)
+    np.testing.assert_allclose(result.gain, K, rtol=0, atol=1e-12 * np.abs(K).max())
+    assert result.change <= 1e-12 and result.condition >= 1.0
+    A1, B1, Q1, a = _with_constant(A, B, Q, rng)
+    gain = stationary_lqr(A1, B1, Q1, R, 300).gain
+    np.testing.assert_allclose(gain[:, :3], K, rtol=0, atol=1e-11 * np.abs(K).max())
+    kkt = np.block(
+        [
+            [Q, np.zeros((3, 2)), (A - np.eye(3)).T],
+            [np.zeros((2, 3)), R, B.T],
+            [A - np.eye(3), B, np.zeros((3, 3))],
+        ]
+    )
+    steady = np.linalg.solve(kkt, np.concatenate([np.zeros(5), -a]))
+    x_star, u_star = steady[:3], steady[3:5]
+    scale = np.abs(gain).max() * (np.abs(x_star).max() + 1)
+    np.testing.assert_allclose(-gain @ np.append(x_star, 1.0), u_star, rtol=0, atol=1e-10 * scale)
+    with pytest.raises(ValueError, match="steps must be an integer >= 2"):
+        stationary_lqr(A, B, Q, R, 1)
+    with pytest.raises(ValueError, match="positive semidefinite"):
+        stationary_lqr(A, B, -Q, R, 10)
+    with pytest.raises(ValueError, match="B must have shape"):
+        stationary_lqr(A, B[:2], Q, R, 10)
+
+
+def _with_constant(A, B, Q, rng):
+    """(A, B, Q) with the constant state 1 appended (offset a of the dynamics), and a."""
+    a = rng.normal(size=3)
+    A1 = np.block([[A, a[:, None]], [np.zeros((1, 3)), np.ones((1, 1))]])
+    B1 = np.vstack([B, np.zeros((1, 2))])
+    Q1 = np.zeros((4, 4))
+    Q1[:3, :3] = Q
+    return A1, B1, Q1, a
 
 
 SOLVERS = {

@@ -1,7 +1,7 @@
 """Todorov-Li-Pan section 5.3 (experiment tlp-fig7): the checks and figure of a quick run,
 L° recomputed by SciPy's DARE and python-control's dlqr on the controllable subsystem in
 error coordinates (the optimal steady state from its KKT system), K from the closed-form
-weighted pseudo-inverse and g from python-control."""
+weighted pseudo-inverse."""
 
 from __future__ import annotations
 
@@ -17,9 +17,7 @@ from reachkit.experiments.todorov_li_pan.tlp_fig7 import (
     CONTROL_COST,
     CONVERGENCE,
     ROUND_OFF,
-    high_level_gain,
     linearization,
-    stationary_lqr,
 )
 from reachkit.plants.models import TELESCOPIC_TRACKING_ERROR as TRACKING_ERROR
 from reachkit.plants.models import telescopic_arm
@@ -129,19 +127,6 @@ def test_low_level_gain_is_the_weighted_pseudo_inverse(arrays):
     )
 
 
-def test_high_level_gain_against_python_control():
-    """g of the scalar DARE's closed form against control.dlqr (u = -L x: g = -L), and
-    its continuous-time limit -1/sqrt(r) (|g + 1/sqrt(r)| <= O(dt / r) as dt -> 0)."""
-    for dt, r in ((0.01, 36.8), (0.001, 2.0), (0.02, 1e-3)):
-        L, _, _ = control.dlqr(np.eye(1), dt * np.eye(1), np.eye(1), r * np.eye(1))
-        assert high_level_gain(dt, r) == pytest.approx(-float(L[0, 0]), rel=ROUND_OFF * EPS)
-    r = 4.0
-    gaps = [abs(high_level_gain(dt, r) + 1 / np.sqrt(r)) for dt in (1e-2, 1e-3)]
-    assert gaps[1] < gaps[0] / 5  # first order in dt
-    with pytest.raises(ValueError, match="dt and r must be positive"):
-        high_level_gain(0.0, 1.0)
-
-
 def test_the_two_laws_have_the_seeds_structure(arrays):
     """L° is rank two exactly (co-contraction unused), the hierarchical law rank one; both
     sample trajectories start at the passive equilibrium, hand on target."""
@@ -158,7 +143,3 @@ def test_helpers_validate_their_inputs():
     plant = telescopic_arm()
     with pytest.raises(ValueError, match="control step dt must be a positive"):
         linearization(plant, 0.0)
-    with pytest.raises(ValueError, match="steps must be an integer >= 2"):
-        stationary_lqr(np.eye(2), np.eye(2), np.eye(2), np.eye(2), 1)
-    with pytest.raises(ValueError, match="Q must be symmetric positive semidefinite"):
-        stationary_lqr(np.eye(2), np.eye(2), -np.eye(2), np.eye(2), 10)

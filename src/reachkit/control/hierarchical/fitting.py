@@ -31,10 +31,11 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
+from ..._linalg import spd_solve
 from ..._validate import check_finite, check_shape
 from ...plants._mechanical import AbstractMechanicalPlant
 from ...plants._plant import AbstractPlant
-from .low_level import AbstractHighLevelDynamics
+from .low_level import AbstractHighLevelDynamics, LinearHighLevelDynamics, second_order_dynamics
 from .redundancy import null_space_basis
 
 
@@ -249,6 +250,74 @@ def hand_force(chain: AbstractMechanicalPlant, states, torques) -> Array:
 
     def force(x, tau):
         J = chain.output_jacobian(x[: chain.nq])
-        return jnp.linalg.solve(J @ J.T, J @ tau)
+        return spd_solve(J @ J.T, J @ tau)
 
     return jax.vmap(force)(states, torques)
+
+
+class HandModel(NamedTuple):
+    """Eq. (58)'s model fitted to data (`fit_hand_model`): the second-order high-level
+    dynamics p'' = F y + f0 + G v~, the control cost matrix R of r ~ v~^T R v~, and the
+    fit's statistics: pdd_explained (the pooled share of the variance of p'', about the
+    mean), pdd_explained_raw (about zero), r_explained, r_explained_raw, and
+    R_min_eigenvalue (R is a cost for an LQ high level only where it is positive)."""
+
+    dynamics: LinearHighLevelDynamics
+    R: np.ndarray
+    stats: dict[str, float]
+
+
+def hand_model_data(chain: AbstractMechanicalPlant, states, torques, weight: float) -> dict:
+    """Eq. (58)'s data set from samples of a controller's states (N, nx) and torques (N,
+    nq): y = [p; p'] (N, 2 ny) (`hand_state`), p'' (N, ny), the hand force v~ (N, ny)
+    (`hand_force`) and the control cost r = weight |tau|^2 (N,) (section 5.1: weight =
+    w dt)."""
+    states, torques = jnp.asarray(states, jnp.float64), jnp.asarray(torques, jnp.float64)
+    return {
+        "y": np.asarray(jax.vmap(chain.hand_state)(states)),
+        "pdd": np.asarray(task_rates(chain, chain.hand_state, states, torques))[:, chain.ny :],
+        "force": np.asarray(hand_force(chain, states, torques)),
+        "r": weight * np.sum(np.square(np.asarray(torques)), axis=1),
+    }
+
+
+def fit_hand_model(data: dict, *, affine: bool) -> HandModel:
+    """Eq. (58) fitted to `hand_model_data`: p'' ~ F y + G v~ (+ f0 if affine, a constant
+    the seed's eq. 58 lacks; it carries gravity) and r ~ v~^T R v~, by least squares."""
+    m = data["pdd"].shape[1]
+
+    def basis(y):
+        return jnp.concatenate([y, jnp.ones(1)]) if affine else y
+
+    fit = fit_dynamics(data["y"], data["force"], data["pdd"], basis)
+    R, cost_fit = fit_quadratic_cost(data["force"], data["r"])
+    theta = fit.passive.T
+    f0 = theta[:, 2 * m] if affine else None
+    stats = {
+        "pdd_explained": pooled_variance_explained(fit.fit, data["pdd"]),
+        "pdd_explained_raw": pooled_variance_explained(fit.fit, data["pdd"], about_mean=False),
+        "r_explained": float(cost_fit.variance_explained[0]),
+        "r_explained_raw": float(cost_fit.variance_explained_raw[0]),
+        "R_min_eigenvalue": float(np.linalg.eigvalsh(R).min()),
+    }
+    return HandModel(second_order_dynamics(theta[:, : 2 * m], fit.command[0], f0), R, stats)
+
+
+def refit(fit: Callable, run: Callable, trajectory, count: int) -> list:
+    """Section 3.4's iterative refitting: fit a high-level model to the data of the last
+    controller's trajectory, run the controller built on it, repeat `count` times.
+
+    fit(trajectory) -> a model, or None where the data cannot give one (non-finite
+    data, a fitted cost that is not positive definite): the iteration stops there;
+    run(model) -> the new controller's trajectory. Returns [(model, trajectory), ...],
+    one pair per completed refit (at most `count`)."""
+    if not (isinstance(count, int) and not isinstance(count, bool) and count >= 0):
+        raise ValueError(f"count must be an integer >= 0, got {count!r}")
+    rounds = []
+    for _ in range(count):
+        model = fit(trajectory)
+        if model is None:
+            break
+        trajectory = run(model)
+        rounds.append((model, trajectory))
+    return rounds

@@ -100,3 +100,31 @@ class LQHighLevel(AbstractOuterController):
         k = jnp.minimum(state.k, self.horizon - 1)
         v = state.solution.control(z, k)
         return v, LQHighLevelState(state.solution, state.k + 1)
+
+
+def integrator_lqr_gain(dt: float, r: float) -> float:
+    """g of the high-level law v = g y for the first-order high level y' = v (Todorov,
+    Li & Pan section 5.3) stepped by Euler, y_{k+1} = y_k + dt v_k, with cost
+    y^2 + r v^2 per step: the stationary LQR gain in closed form. The scalar DARE
+    S = 1 + S - S^2 dt^2 / (r + S dt^2) has the positive root S = (1 + sqrt(1 + 4 r /
+    dt^2)) / 2, and g = -dt S / (r + S dt^2) = -1 / (S dt) (-> -1 / sqrt(r) as dt -> 0,
+    the continuous-time law). dt > 0 [s], r > 0 (e.g. K'RK of the low level)."""
+    if not (dt > 0 and r > 0 and np.isfinite(dt) and np.isfinite(r)):
+        raise ValueError(f"dt and r must be positive and finite, got dt = {dt!r}, r = {r!r}")
+    S = 0.5 * (1.0 + np.sqrt(1.0 + 4.0 * r / dt**2))
+    return float(-1.0 / (S * dt))
+
+
+def composed_gain(K, g, H) -> np.ndarray:
+    """Eq. (62): the plant's feedback gain L = K g H (nu, nx) of a hierarchy that is
+    linear at every level: the low level u = K v (K (nu, nv) from eq. 11), the high
+    level v = g y (g (nv, ny), or a scalar) and the task parameters y = H x (H (ny,
+    nx)). Raises ValueError for shapes that do not chain."""
+    K, H = np.atleast_2d(np.asarray(K, float).T).T, np.atleast_2d(np.asarray(H, float))
+    g = np.asarray(g, float) * np.eye(K.shape[1]) if np.ndim(g) == 0 else np.asarray(g, float)
+    if g.shape != (K.shape[1], H.shape[0]):
+        raise ValueError(
+            f"K (nu, nv), g (nv, ny) and H (ny, nx) must chain, got K {K.shape}, g "
+            f"{g.shape}, H {H.shape}"
+        )
+    return K @ g @ H

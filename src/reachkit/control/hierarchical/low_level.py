@@ -8,11 +8,12 @@ prescribed high-level dynamics y' = f(y) + G(y) v (eq. 6) at least control cost:
 
 with r = 1/2 u^T R u (eq. 8: eq. 11), plus the potential term (a + B u)^T grad g
 (eq. 12: eq. 14), both by `least_cost_control` (the range-space solve, which also
-takes the rows of eq. 7 that hold identically, as for y = [p; p']), or as the mixed
-cost of eq. (15) (`mixed_cost_control`). Where u does not move y instantaneously
-(H B = 0), a and B are replaced by the predictive a~, B~ of eq. (27) for a step
-`prediction` [s]. The implicit method (eq. 37) drops f(y) - H a from the constraint:
-the high level is then responsible for the passive dynamics.
+takes the rows of eq. 7 that hold identically, as for y = [p; p']) or by the stacked
+system of eq. (13) the seed recommends (`potential_control`, for H B of full row
+rank), or as the mixed cost of eq. (15) (`mixed_cost_control`). Where u does not
+move y instantaneously (H B = 0), a and B are replaced by the predictive a~, B~ of
+eq. (27) for a step `prediction` [s]. The implicit method (eq. 37) drops f(y) - H a
+from the constraint: the high level is then responsible for the passive dynamics.
 """
 
 from __future__ import annotations
@@ -31,10 +32,10 @@ from ...plants._plant import AbstractPlant
 from ..compose.hierarchy import AbstractLowLevel
 from .compatibility import METHODS, predictive_dynamics
 from .qp import QPSolution, box_qp_with_equality
-from .redundancy import least_cost_control, mixed_cost_control
+from .redundancy import least_cost_control, mixed_cost_control, potential_control
 
 #: The low level's ways of solving eq. (7) (`HierarchicalLowLevel.solver`).
-SOLVERS = ("constrained", "mixed", "qp")
+SOLVERS = ("constrained", "stacked", "mixed", "qp")
 
 
 class AbstractHighLevelDynamics(eqx.Module):
@@ -139,7 +140,10 @@ class HierarchicalLowLevel(AbstractLowLevel):
     prediction: None (instantaneous a, B) or the step [s] of the predictive a~, B~
     (eq. 27) with `method` ("exact", "implicit" or a number of Euler sub-steps);
     implicit: the implicit method's constraint H B u = G v (eq. 37); solver:
-    "constrained" (eqs. 11/14; c in the range of H B), "mixed" (eq. 15 with `weights`
+    "constrained" (eqs. 11/14 by the range-space solve; c in the range of H B),
+    "stacked" (eqs. 11/14 by eq. 13's stacked system [X; N^T R] u = [c; -N^T d]; X = H B
+    of full row rank, so not for y = [p; p'], whose p rows vanish), "mixed" (eq. 15
+    with `weights`
     (lambda_1, lambda_2), the plant's control bounds as c(u)) or "qp" (eq. 7 with the
     plant's bounds as inequality constraints, `box_qp_with_equality`; in a cascade the
     low level then keeps the last active set and warm-starts the next step's QP from
@@ -248,6 +252,8 @@ class HierarchicalLowLevel(AbstractLowLevel):
             return mixed_cost_control(
                 X, c, self.R, self.weights, d, self.plant.u_min, self.plant.u_max
             )
+        if self.solver == "stacked":
+            return potential_control(X, self.R, c, jnp.zeros(self.plant.nu) if d is None else d)
         return least_cost_control(X, self.R, c, d)
 
     def init(self, x0: Array, task) -> tuple[Array, Array] | None:

@@ -23,9 +23,8 @@ import jax
 import jax.numpy as jnp
 import optimistix as optx
 from jax import Array
-from jax.scipy.linalg import cho_factor, cho_solve
 
-from ..._linalg import semidefinite_solve
+from ..._linalg import cholesky_lower, cholesky_solve, lu_solve, semidefinite_solve, spd_solve
 
 #: Newton's stopping tolerances for the mixed cost with bounds (its gradient is piecewise
 #: linear, so Newton ends exactly once the set of violated bounds is found).
@@ -37,7 +36,7 @@ MIXED_MAX_STEPS = 64
 
 def _weighted_rows(X: Array, W: Array) -> tuple[Array, Array]:
     """(W^-1 X^T (nu, nc), the Gram matrix X W^-1 X^T (nc, nc))."""
-    w_inv_xt = cho_solve(cho_factor(W, lower=True), X.T)
+    w_inv_xt = spd_solve(W, X.T)
     return w_inv_xt, X @ w_inv_xt
 
 
@@ -46,7 +45,7 @@ def weighted_pseudo_inverse(X, W) -> Array:
     rank and W (nu, nu) symmetric positive definite; W = I gives Moore-Penrose."""
     X, W = jnp.asarray(X, jnp.float64), jnp.asarray(W, jnp.float64)
     w_inv_xt, gram = _weighted_rows(X, W)
-    return cho_solve(cho_factor(gram, lower=True), w_inv_xt.T).T
+    return spd_solve(gram, w_inv_xt.T).T
 
 
 def least_cost_control(X, W, c, d=None) -> Array:
@@ -63,12 +62,12 @@ def least_cost_control(X, W, c, d=None) -> Array:
     identically (p' = J qd, the first row of eq. 52) are such rows, for which eq.
     (13)'s stacked system (`potential_control`) is not square. d (nu,), default 0."""
     X, W, c = (jnp.asarray(a, jnp.float64) for a in (X, W, c))
-    factor = cho_factor(W, lower=True)
-    w_inv_xt = cho_solve(factor, X.T)
+    factor = cholesky_lower(W)
+    w_inv_xt = cholesky_solve(factor, X.T)
     gram = X @ w_inv_xt
     if d is None:
         return w_inv_xt @ semidefinite_solve(gram, c)
-    w_inv_d = cho_solve(factor, jnp.asarray(d, jnp.float64))
+    w_inv_d = cholesky_solve(factor, jnp.asarray(d, jnp.float64))
     return w_inv_xt @ semidefinite_solve(gram, c + X @ w_inv_d) - w_inv_d
 
 
@@ -83,11 +82,13 @@ def null_space_basis(X) -> Array:
 def potential_control(X, W, c, d) -> Array:
     """The minimizer u (nu,) of 1/2 u^T W u + u^T d s.t. X u = c (eq. 13), from the
     stacked system [X; N^T W] u = [c; -N^T d], N = `null_space_basis(X)`: the
-    constraint, and the optimality of the cost along the null space."""
+    constraint, and the optimality of the cost along the null space. X (nc, nu) of
+    full row rank (else the square system is singular: inf or NaN). The square solve
+    is the pure-JAX pivoted LU (`reachkit._linalg.lu_solve`); N's QR is LAPACK's."""
     X, W, c, d = (jnp.asarray(a, jnp.float64) for a in (X, W, c, d))
     N = null_space_basis(X)
     stacked = jnp.concatenate([X, N.T @ W])
-    return jnp.linalg.solve(stacked, jnp.concatenate([c, -N.T @ d]))
+    return lu_solve(stacked, jnp.concatenate([c, -N.T @ d]))
 
 
 def box_distance(u, lower, upper) -> Array:
@@ -115,7 +116,7 @@ def mixed_cost_control(X, c, R, weights, d=None, lower=None, upper=None) -> Arra
     d = jnp.zeros(X.shape[1]) if d is None else jnp.asarray(d, jnp.float64)
     lam1 = weights[0]
     normal = 2 * lam1 * X.T @ X + R
-    unbounded = cho_solve(cho_factor(normal, lower=True), 2 * lam1 * X.T @ c - d)
+    unbounded = spd_solve(normal, 2 * lam1 * X.T @ c - d)
     if lower is None and upper is None:
         return unbounded
     lower = jnp.full(X.shape[1], -jnp.inf) if lower is None else jnp.asarray(lower, jnp.float64)

@@ -25,8 +25,10 @@ from .lqg import sample_rollouts as sample_rollouts
 from .lqr import ContinuousLQRSolution as ContinuousLQRSolution
 from .lqr import DiscreteLQ as DiscreteLQ
 from .lqr import LQRSolution as LQRSolution
+from .lqr import StationaryLQR as StationaryLQR
 from .lqr import continuous_lqr as continuous_lqr
 from .lqr import discrete_lqr as discrete_lqr
+from .lqr import stationary_lqr as stationary_lqr
 from .minimum_jerk import minimum_jerk as minimum_jerk
 from .observed_lqg import ObservedLQGSolution as ObservedLQGSolution
 from .observed_lqg import ObservedMoments as ObservedMoments

@@ -153,29 +153,6 @@ def _check_controllable(A: Array, B: Array, T: Array) -> None:
         )
 
 
-def _check_positive_semidefinite(name: str, matrix: Array) -> None:
-    """Raise ValueError unless `matrix` (n, n), or each matrix of a stack (..., n, n)
-    (named `name[k]` in the message), is symmetric with eigenvalues >= -1e-12 |matrix|
-    (a round-off tolerance, so that a computed L L^T of low rank passes). A stack is
-    checked in one batched `eigvalsh`, not matrix by matrix."""
-    if not is_concrete(matrix):
-        return
-    M = np.asarray(matrix)
-    stack = M.reshape((-1,) + M.shape[-2:])
-    scale = np.maximum(1.0, np.abs(stack).max(axis=(1, 2), initial=0.0))
-    tolerance = 1e-12 * scale[:, None, None]
-    asymmetric = np.abs(stack - np.swapaxes(stack, 1, 2)) > tolerance
-    eigenvalues = np.linalg.eigvalsh(stack)
-    negative = eigenvalues.min(axis=1, initial=np.inf) < -1e-12 * scale
-    for k in np.flatnonzero(asymmetric.any(axis=(1, 2)) | negative)[:1]:
-        label = name if M.ndim == 2 else f"{name}[{k}]"
-        if asymmetric[k].any():
-            raise ValueError(f"{label} must be symmetric, got {stack[k].tolist()}")
-        raise ValueError(
-            f"{label} must be positive semidefinite; its eigenvalues are {eigenvalues[k].tolist()}"
-        )
-
-
 def _check_problem(A: Array, B: Array, Q: Array, R: Array, T: Array) -> None:
     """Shapes, finite values, Q = Q^T >= 0, R = R^T > 0, T > 0 and controllability."""
     if A.ndim != 2 or A.shape[0] != A.shape[1]:
@@ -189,7 +166,7 @@ def _check_problem(A: Array, B: Array, Q: Array, R: Array, T: Array) -> None:
     for name, value in (("A", A), ("B", B), ("Q", Q), ("R", R), ("T", T)):
         check_finite(name, value)
     check_positive("T (movement time, s)", T)
-    _check_positive_semidefinite("Q", Q)
+    check_symmetric_positive_definite("Q", Q, semi=True)
     check_symmetric_positive_definite("R", R)
     _check_controllable(A, B, T)
 

@@ -33,8 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
-from ..._validate import check_finite, check_shape
-from .lq import _check_positive_semidefinite
+from ..._validate import check_finite, check_shape, check_symmetric_positive_definite
 from .lqr import DiscreteLQ
 
 
@@ -97,7 +96,7 @@ def _check_law(problem: DiscreteLQ, gains, feedforward, mean0, cov0) -> tuple[Ar
         check_shape(name, value, shape)
         check_finite(name, value)
         arrays.append(value)
-    _check_positive_semidefinite("cov0", arrays[-1])
+    check_symmetric_positive_definite("cov0", arrays[-1], semi=True)
     return tuple(arrays)
 
 

@@ -43,6 +43,7 @@ Lewis, F. L. & Syrmos, V. L. (1995). Optimal Control, 2nd ed., sections 2.2 and 
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import NamedTuple
 
 import diffrax
 import equinox as eqx
@@ -58,7 +59,6 @@ from ..._validate import (
     check_symmetric_positive_definite,
     is_concrete,
 )
-from .lq import _check_positive_semidefinite
 
 
 def _stack(name: str, value, shape: tuple[int, ...], horizon: int) -> Array:
@@ -187,7 +187,7 @@ class DiscreteLQ(eqx.Module):
         Omega = jnp.zeros((nx, nx)) if noise_cov is None else noise_cov
         self.noise_cov = _stack("noise_cov (Omega)", Omega, (nx, nx), N)
         for name, stack in (("Q", self.Q), ("Omega", self.noise_cov), ("Qf", self.Qf[None])):
-            _check_positive_semidefinite(name, stack)
+            check_symmetric_positive_definite(name, stack, semi=True)
         check_symmetric_positive_definite("R", self.R)
 
     @property
@@ -249,6 +249,60 @@ def discrete_lqr(A, B, Q, R, Qf, *, horizon=None, target=None) -> LQRSolution:
     state to r_k) and its cost-to-go: `DiscreteLQ(...).solve()` without noise. Shapes,
     validation and the cost (no factor 1/2) as `DiscreteLQ`."""
     return DiscreteLQ(A, B, Q, R, Qf, horizon=horizon, target=target).solve()
+
+
+class StationaryLQR(NamedTuple):
+    """The stationary discrete LQR law u = -L x approached by the finite-horizon
+    recursion (`stationary_lqr`)."""
+
+    gain: np.ndarray  # L (nu, nx), the first knot's gain
+    change: float  # |L_0 - L_(N/2)| / |L_0|: how far the recursion still moved
+    condition: float  # cond(R + B'S_1 B), the round-off scale of the first knot's solve
+
+
+def stationary_lqr(A, B, Q, R, steps: int) -> StationaryLQR:
+    """The stationary gain of x_{k+1} = A x + B u with cost x'Qx + u'Ru per step (no
+    factor 1/2, as `discrete_lqr`), as the first knot of the finite-horizon recursion
+    over `steps` steps with Qf = 0, reported with its convergence (the relative change
+    from the knot steps/2 steps from the end) and the condition of R + B'S B.
+
+    For (A, B) stabilizable and (A, Q) detectable the knot converges to the DARE's gain
+    (Lewis & Syrmos 1995, section 2.2), `control.dlqr`'s. The recursion also serves
+    where a DARE solver does not: constant states carried in x (a target, the 1 of an
+    affine model, as in Todorov-Li-Pan's section 5.3) are uncontrollable modes of
+    eigenvalue 1, and the average-cost optimum about them is still the recursion's
+    limit. A (nx, nx), B (nx, nu), Q (nx, nx) symmetric PSD, R (nu, nu) SPD, steps >= 2.
+
+    Raises ValueError for a shape, a non-finite value, Q or R outside their cones or a
+    bad step count, FloatingPointError if the recursion produced a non-finite value.
+    """
+    if not (isinstance(steps, int | np.integer) and not isinstance(steps, bool) and steps >= 2):
+        raise ValueError(f"steps must be an integer >= 2, got {steps!r}")
+    A, B, Q, R = (np.asarray(a, float) for a in (A, B, Q, R))
+    check_shape("A", A, (None, None))
+    nx = A.shape[0]
+    check_shape("A", A, (nx, nx))
+    check_shape("B", B, (nx, None))
+    check_shape("Q", Q, (nx, nx))
+    check_shape("R", R, (B.shape[1], B.shape[1]))
+    for name, value in (("A", A), ("B", B), ("Q", Q), ("R", R)):
+        check_finite(name, value)
+    check_symmetric_positive_definite("Q", Q, semi=True)
+    check_symmetric_positive_definite("R", R)
+    first, half, S, ok = map(np.asarray, _stationary_knots(A, B, Q, R, int(steps)))
+    if not ok:
+        raise FloatingPointError("the Riccati recursion produced a non-finite value")
+    change = float(np.linalg.norm(first - half) / np.linalg.norm(first))
+    return StationaryLQR(first, change, float(np.linalg.cond(R + B.T @ S @ B)))
+
+
+@jax.jit(static_argnames=("steps",))
+def _stationary_knots(A, B, Q, R, steps: int):
+    """L at knots 0 and steps // 2, S at knot 1 and the status of `discrete_lqr` over
+    `steps` steps, in one compiled program (traced, `DiscreteLQ` leaves its checks of
+    the constant matrices to `stationary_lqr`, which made them once)."""
+    solution = discrete_lqr(A, B, Q, R, jnp.zeros_like(Q), horizon=steps)
+    return solution.gains[0], solution.gains[steps // 2], solution.S[1], solution.ok
 
 
 class ContinuousLQRSolution(eqx.Module):
@@ -324,8 +378,8 @@ def continuous_lqr(
     check_shape("Qf", Qf, (nx, nx))
     for name, value in (("Q", Q), ("R", R), ("Qf", Qf)):
         check_finite(name, value)
-    _check_positive_semidefinite("Q", Q)
-    _check_positive_semidefinite("Qf", Qf)
+    check_symmetric_positive_definite("Q", Q, semi=True)
+    check_symmetric_positive_definite("Qf", Qf, semi=True)
     check_symmetric_positive_definite("R", R)
     T = jnp.asarray(T, jnp.float64)
     check_shape("T", T, ())

@@ -98,7 +98,6 @@ import numpy as np
 from jax import Array
 
 from ..._validate import check_finite, check_shape, check_symmetric_positive_definite, is_concrete
-from .lq import _check_positive_semidefinite
 from .lqr import DiscreteLQ, _stack
 
 
@@ -151,7 +150,7 @@ class PartiallyObservedLQ(eqx.Module):
         eta = jnp.zeros((nx, nx)) if internal_cov is None else internal_cov
         self.internal_cov = _stack("internal_cov (Omega^eta)", eta, (nx, nx), N)
         check_symmetric_positive_definite("observation_cov (Omega^omega)", self.observation_cov)
-        _check_positive_semidefinite("internal_cov (Omega^eta)", self.internal_cov)
+        check_symmetric_positive_definite("internal_cov (Omega^eta)", self.internal_cov, semi=True)
 
     def stages(self) -> tuple[Array, ...]:
         """(A, B, Q, R, C, Omega^xi, H, Omega^omega, D, Omega^eta), each stacked over the
@@ -293,7 +292,7 @@ def _check_start(problem: PartiallyObservedLQ, mean0, cov0) -> tuple[Array, Arra
     check_shape("cov0", cov0, (nx, nx))
     check_finite("mean0", mean0)
     check_finite("cov0", cov0)
-    _check_positive_semidefinite("cov0", cov0)
+    check_symmetric_positive_definite("cov0", cov0, semi=True)
     return mean0, cov0
 
 

@@ -50,12 +50,11 @@ from ...control.compose.hierarchy import hierarchy
 from ...control.hierarchical import (
     HierarchicalLowLevel,
     LQHighLevel,
-    fit_dynamics,
-    fit_quadratic_cost,
+    fit_hand_model,
+    hand_model_data,
     point_mass_dynamics,
-    second_order_dynamics,
+    refit,
 )
-from ...control.hierarchical.fitting import hand_force, pooled_variance_explained, task_rates
 from ...control.hierarchical.implicit import (
     AugmentedPlant,
     ImplicitHierarchy,
@@ -168,38 +167,10 @@ def two_level(chain: Chain, dynamics, R_high, x0, targets):
 
 
 def fit_data(chain: Chain, trajectory) -> dict[str, np.ndarray]:
-    """The data set of eq. (58) from reaches: y = [p; p'] (N, 4), p'' (N, 2), the hand
-    force v~ (N, 2) and r = w dt |tau|^2 (N,), N = reaches x steps."""
+    """Eq. (58)'s data set from the reaches (`hand_model_data`, r = w dt |tau|^2), N =
+    reaches x steps."""
     states = trajectory.states[:, :-1].reshape(-1, chain.nx)
-    torques = trajectory.controls.reshape(-1, chain.nu)
-    return {
-        "y": np.asarray(jax.vmap(chain.hand_state)(states)),
-        "pdd": np.asarray(task_rates(chain, chain.hand_state, states, torques))[:, 2:],
-        "force": np.asarray(hand_force(chain, states, torques)),
-        "r": W * DT * np.sum(np.square(np.asarray(torques)), axis=1),
-    }
-
-
-def fit_model(data: dict[str, np.ndarray], affine: bool):
-    """Eq. (58) fitted to `data`: (second-order dynamics, fitted R, statistics). affine:
-    a constant term f0 in p'' (module docstring)."""
-
-    def basis(y):
-        return jnp.concatenate([y, jnp.ones(1)]) if affine else y
-
-    fit = fit_dynamics(data["y"], data["force"], data["pdd"], basis)
-    R, cost_fit = fit_quadratic_cost(data["force"], data["r"])
-    theta = fit.passive.T
-    f0 = theta[:, 4] if affine else None
-    dynamics = second_order_dynamics(theta[:, :4], fit.command[0], f0)
-    stats = {
-        "pdd_explained": pooled_variance_explained(fit.fit, data["pdd"]),
-        "pdd_explained_raw": pooled_variance_explained(fit.fit, data["pdd"], about_mean=False),
-        "r_explained": float(cost_fit.variance_explained[0]),
-        "r_explained_raw": float(cost_fit.variance_explained_raw[0]),
-        "R_min_eigenvalue": float(np.linalg.eigvalsh(R).min()),
-    }
-    return dynamics, R, stats
+    return hand_model_data(chain, states, trajectory.controls.reshape(-1, chain.nu), W * DT)
 
 
 def optimum(chain: Chain, x0, targets):
@@ -297,7 +268,7 @@ class TLPFig5(Experiment):
             data = fit_data(chain, trivial)
             last = None
             for model in MODELS:
-                dynamics, R, stats = fit_model(data, affine=model == "affine")
+                dynamics, R, stats = fit_hand_model(data, affine=model == "affine")
                 for key, value in stats.items():
                     result[f"{prefix}{model}/{key}"] = np.asarray(value)
                 defined = stats["R_min_eigenvalue"] > 0  # else no cost for the LQ problem
@@ -330,27 +301,31 @@ class TLPFig5(Experiment):
 
     @staticmethod
     def _refit(chain: Chain, last, x0, targets, count: int) -> tuple[np.ndarray, np.ndarray]:
-        """Section 3.4's iteration: the affine model fitted to the last controller's
-        reaches, `count` times; the costs (count, DIRECTIONS) of each refitted
-        controller and the condition of each fitted G (count,), NaN from the first
-        refit whose data are not finite (a refitted controller can diverge) or whose
-        fitted R is not positive definite (the last controller's hand forces too
+        """Section 3.4's iteration (`refit`): the affine model fitted to the last
+        controller's reaches, `count` times; the costs (count, DIRECTIONS) of each
+        refitted controller and the condition of each fitted G (count,), NaN from the
+        first refit whose data are not finite (a refitted controller can diverge) or
+        whose fitted R is not positive definite (the last controller's hand forces too
         nearly collinear to identify it) on."""
-        costs = np.full((count, targets.shape[0]), np.nan)
-        conditions = np.full(count, np.nan)
-        for i in range(count if last is not None else 0):
-            data = fit_data(chain, last)
+        conditions = []  # of each fitted G, also of a model refused for its R
+
+        def fit(trajectory):
+            data = fit_data(chain, trajectory)
             with np.errstate(over="ignore", invalid="ignore"):
-                finite = all(np.all(np.isfinite(v)) for v in data.values())
-            if not finite:
-                break
-            dynamics, R, stats = fit_model(data, affine=True)
-            conditions[i] = np.linalg.cond(np.asarray(dynamics.G_matrix)[2:])
-            if not stats["R_min_eigenvalue"] > 0:  # not a cost: no LQ high level
-                break
-            last = two_level(chain, dynamics, R, x0, targets)
-            costs[i] = reach_costs(chain, last.states, last.controls, targets)
-        return costs, conditions
+                if not all(np.all(np.isfinite(v)) for v in data.values()):
+                    return None
+            model = fit_hand_model(data, affine=True)
+            conditions.append(np.linalg.cond(np.asarray(model.dynamics.G_matrix)[2:]))
+            return model if model.stats["R_min_eigenvalue"] > 0 else None  # else no LQ cost
+
+        def run(model):
+            return two_level(chain, model.dynamics, model.R, x0, targets)
+
+        rounds = [] if last is None else refit(fit, run, last, count)
+        costs = np.full((count, targets.shape[0]), np.nan)
+        for i, (_, trajectory) in enumerate(rounds):
+            costs[i] = reach_costs(chain, trajectory.states, trajectory.controls, targets)
+        return costs, np.asarray(conditions + [np.nan] * (count - len(conditions)))
 
     @staticmethod
     def _store_undefined(result: Result, key: str, reaches: int) -> None:

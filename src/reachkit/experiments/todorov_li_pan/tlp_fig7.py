@@ -9,7 +9,7 @@ u = L x (x the 9 states, u the 3 activation commands) are compared:
   (certainty equivalence: the LQR gain of the exactly discretized plant, p* held
   constant in the model). The constant state and p* are uncontrollable modes of
   eigenvalue 1, which a DARE solver refuses; the stationary gain is the first knot of
-  a long finite-horizon Riccati recursion (`discrete_lqr`), its convergence measured
+  a long finite-horizon Riccati recursion (`stationary_lqr`), its convergence measured
   as the gain's change between the horizons N and N/2;
 - the hierarchical L = K g H of eq. (62): high-level state y = H x (eq. 61), dynamics
   y' = v and cost y^2 + r v^2; the low level (`HierarchicalLowLevel`) solves eq. (7)
@@ -29,7 +29,7 @@ Choices where the seed is silent (each documented in `TLPFig7` and the output):
   whole cost and so leaves the gain unchanged) and x'Qx + dt u'Ru (the control cost
   per unit time, as section 5.2's r = w Delta |tau|^2);
 - the Riccati horizon of L°: 40 s (`HORIZON`); the high level's scalar Riccati
-  equation is solved in closed form (`high_level_gain`);
+  equation is solved in closed form (`integrator_lqr_gain`);
 - the prediction step of eq. (27): the control step dt, so that H B~ dt = H B_d (B_d
   the zero-order-hold input matrix): the low level's predicted change of y over one
   step is exactly the discrete plant's;
@@ -59,9 +59,13 @@ import jax.numpy as jnp
 import numpy as np
 from matplotlib.figure import Figure
 
-from ..._validate import check_symmetric_positive_definite
-from ...control.hierarchical import HierarchicalLowLevel, velocity_command_dynamics
-from ...control.optimal.lqr import discrete_lqr
+from ...control.hierarchical import (
+    HierarchicalLowLevel,
+    composed_gain,
+    integrator_lqr_gain,
+    velocity_command_dynamics,
+)
+from ...control.optimal.lqr import stationary_lqr
 from ...plants.linear import LinearPlant
 from ...plants.models import TELESCOPIC_CO_CONTRACTION as CO_CONTRACTION
 from ...plants.models import TELESCOPIC_TRACKING_ERROR as TRACKING_ERROR
@@ -128,35 +132,6 @@ def _check_step(dt) -> None:
         raise ValueError(f"the control step dt must be a positive, finite time [s], got {dt!r}")
 
 
-def stationary_lqr(A, B, Q, R, steps: int) -> tuple[np.ndarray, float, float]:
-    """The stationary LQR law u = L x (the sign of the seed: L = -gain) of the
-    discrete system over `steps` steps, as the first knot of the finite-horizon
-    recursion, with its relative change from the knot of horizon steps/2 and the
-    condition of R + B'S B at the first knot (the solve's round-off scale)."""
-    if not (isinstance(steps, int) and not isinstance(steps, bool) and steps >= 2):
-        raise ValueError(f"steps must be an integer >= 2, got {steps!r}")
-    Q, R = np.asarray(Q, float), np.asarray(R, float)
-    if not (np.allclose(Q, Q.T) and np.linalg.eigvalsh(Q).min() >= -1e-12 * np.abs(Q).max()):
-        raise ValueError(f"Q must be symmetric positive semidefinite, got {Q.tolist()}")
-    check_symmetric_positive_definite("R", R)
-    first, half, S, ok = map(np.asarray, _riccati_knots(A, B, Q, R, steps))
-    if not ok:
-        raise FloatingPointError("the Riccati recursion failed (non-finite value)")
-    change = float(np.linalg.norm(first - half) / np.linalg.norm(first))
-    cond = float(np.linalg.cond(np.asarray(R) + np.asarray(B).T @ S @ np.asarray(B)))
-    return first, change, cond
-
-
-@jax.jit(static_argnames=("steps",))
-def _riccati_knots(A, B, Q, R, steps: int):
-    """L at knots 0 and steps // 2 (u = L x), S at knot 1 and the status of
-    `discrete_lqr` over `steps` steps, in one compiled program (traced, `DiscreteLQ`
-    leaves its checks of the constant matrices to `stationary_lqr`, which made them
-    once)."""
-    solution = discrete_lqr(A, B, Q, R, jnp.zeros_like(Q), horizon=steps)
-    return -solution.gains[0], -solution.gains[steps // 2], solution.S[1], solution.ok
-
-
 def optimal_gain(Ad, Bd, dt: float, scaling=(0, 0), horizon: float = HORIZON):
     """L° (3, 9), its convergence and the round-off scale (`stationary_lqr`) of the
     discrete plant (Ad (9, 9), Bd (9, 3), step dt [s]) for the cost per step
@@ -166,7 +141,8 @@ def optimal_gain(Ad, Bd, dt: float, scaling=(0, 0), horizon: float = HORIZON):
         raise ValueError(f"horizon must be a time >= 2 dt [s], got {horizon!r}")
     Q = dt ** scaling[0] * np.outer(TRACKING_ERROR, TRACKING_ERROR)
     R = dt ** scaling[1] * CONTROL_COST * np.eye(np.shape(Bd)[1])
-    return stationary_lqr(Ad, Bd, Q, R, int(round(horizon / dt)))
+    gain, change, cond = stationary_lqr(Ad, Bd, Q, R, int(round(horizon / dt)))
+    return -gain, change, cond  # the seed's sign: u = L° x
 
 
 def tracking_error(x):
@@ -230,12 +206,12 @@ def linearization(plant: LinearPlant, dt: float) -> dict[str, np.ndarray]:
 
 def hierarchical_gain(lin: dict[str, np.ndarray], dt: float) -> dict[str, np.ndarray]:
     """From the `linearization` at step dt [s]: K (3,) = du/dv, the constraint row
-    H B~ (3,), the offset u(0, x0), r = K'RK, g (`high_level_gain`), L = K g H (3, 9),
+    H B~ (3,), the offset u(0, x0), r = K'RK, g (`integrator_lqr_gain`), L = K g H (3, 9),
     and eq. (11)'s explicit law L11 = K g H + M."""
     K, X, offset, M = (lin[key] for key in ("K", "constraint_row", "offset", "M"))
     r = CONTROL_COST * float(K @ K)
-    g = high_level_gain(dt, r)
-    L = g * np.outer(K, TRACKING_ERROR)
+    g = integrator_lqr_gain(dt, r)
+    L = composed_gain(K, g, TRACKING_ERROR)
     return {
         "K": K,
         "constraint_row": X,
@@ -245,18 +221,6 @@ def hierarchical_gain(lin: dict[str, np.ndarray], dt: float) -> dict[str, np.nda
         "gain": L,
         "gain_eq11": L + M,
     }
-
-
-def high_level_gain(dt: float, r: float) -> float:
-    """g of the high-level law v = g y: the stationary LQR gain of y_{k+1} = y_k + dt v_k
-    with cost y^2 + r v^2 per step. The scalar DARE S = 1 + S - S^2 dt^2 / (r + S dt^2)
-    has the positive root S = (1 + sqrt(1 + 4 r / dt^2)) / 2, and the gain is
-    g = -dt S / (r + S dt^2) = -1 / (S dt) (-> -1 / sqrt(r) as dt -> 0, the
-    continuous-time law). dt > 0 [s], r > 0."""
-    if not (dt > 0 and r > 0 and np.isfinite(dt) and np.isfinite(r)):
-        raise ValueError(f"dt and r must be positive and finite, got dt = {dt!r}, r = {r!r}")
-    S = 0.5 * (1.0 + np.sqrt(1.0 + 4.0 * r / dt**2))
-    return float(-1.0 / (S * dt))
 
 
 def synergies(L: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
