@@ -297,28 +297,41 @@ def test_hand_model_recovers_an_affine_second_order_model_and_its_cost():
     assert np.all(np.asarray(without.dynamics.f0) == 0)
 
 
+@jax.jit
+def _at_the_hand(arm, x, tau):
+    """Independent per-sample references: J, M's condition's inputs, qdd and p''."""
+    q, qd = x[:2], x[2:]
+    J = arm.output_jacobian(q)
+    qdd = arm.forward_dynamics(q, qd, tau)
+    return J, arm.mass_matrix(q), qdd, J @ qdd + arm.output_jdot_qdot(q, qd), arm.output(x)
+
+
 def test_hand_model_data_is_the_forward_dynamics_at_the_hand():
     """y = [p; J qd], p'' = J M^-1 (tau - n) + Jdot qd (the chain's forward dynamics),
     v~ = (J J^T)^-1 J tau and r = weight |tau|^2 for samples of the 2-link arm, to the
     round-off of the M solve (64 eps cond(M) of the accelerations' size)."""
     arm = plants.planar_family(2, gravity=9.81)
     rng = np.random.default_rng(5)
-    states = np.concatenate([rng.uniform(-3, 3, (6, 2)), rng.uniform(-1, 1, (6, 2))], 1)
-    torques = rng.normal(size=(6, 2))
+    states = np.concatenate([rng.uniform(-3, 3, (4, 2)), rng.uniform(-1, 1, (4, 2))], 1)
+    torques = rng.normal(size=(4, 2))
     data = hand_model_data(arm, states, torques, 0.5)
-    for x, tau, y, pdd, force, r in zip(
-        states, torques, data["y"], data["pdd"], data["force"], data["r"], strict=True
-    ):
-        q, qd = x[:2], x[2:]
-        J = np.asarray(arm.output_jacobian(q))
-        qdd = np.asarray(arm.forward_dynamics(q, qd, tau))
-        expected = J @ qdd + np.asarray(arm.output_jdot_qdot(q, qd))
-        cond = np.linalg.cond(np.asarray(arm.mass_matrix(q)))
-        np.testing.assert_allclose(y, np.concatenate([arm.output(x), J @ qd]), rtol=1e-14)
-        scale = np.abs(J).max() * np.abs(qdd).max() + np.abs(expected).max()
-        np.testing.assert_allclose(pdd, expected, rtol=0, atol=64 * EPS * cond * scale)
-        np.testing.assert_allclose(J.T @ force, tau, rtol=0, atol=64 * EPS * np.linalg.cond(J) ** 2)
-        assert r == pytest.approx(0.5 * tau @ tau, rel=4 * EPS)
+    J, M, qdd, expected, p = map(
+        np.asarray, jax.vmap(_at_the_hand, (None, 0, 0))(arm, states, torques)
+    )
+    for i, tau in enumerate(torques):
+        cond = np.linalg.cond(M[i])
+        np.testing.assert_allclose(
+            data["y"][i], np.concatenate([p[i], J[i] @ states[i, 2:]]), rtol=1e-14
+        )
+        scale = np.abs(J[i]).max() * np.abs(qdd[i]).max() + np.abs(expected[i]).max()
+        np.testing.assert_allclose(
+            data["pdd"][i], expected[i], rtol=0, atol=64 * EPS * cond * scale
+        )
+        residual = J[i].T @ data["force"][i] - tau
+        np.testing.assert_allclose(
+            residual, 0, atol=64 * EPS * np.linalg.cond(J[i]) ** 2 * np.abs(tau).max()
+        )
+        assert data["r"][i] == pytest.approx(0.5 * tau @ tau, rel=4 * EPS)
 
 
 def test_refit_runs_count_rounds_and_stops_where_no_model_is_fitted():

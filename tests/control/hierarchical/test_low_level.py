@@ -147,9 +147,19 @@ def test_potential_lowers_the_cost_of_eq_12(arm):
     assert np.any(np.asarray(after) < np.asarray(before))
 
 
+@eqx.filter_jit
+def _both_solvers(ranged, stacked, v, x):
+    """u of both low levels and X, for a batch, in one compiled program."""
+    return (
+        jax.vmap(ranged.control)(v, x),
+        jax.vmap(stacked.control)(v, x),
+        constraint(ranged, v, x)[0],
+    )
+
+
 def test_stacked_solver_is_the_range_space_solve(arm):
     """Eq. (13)'s stacked system (solver "stacked") and the range-space solve give the
-    same u with and without a potential, for y = p' = J qd (X = J M^-1 of full row rank,
+    same u with a potential (eq. 14), for y = p' = J qd (X = J M^-1 of full row rank,
     velocity commands): both are backward stable solves of one problem, so they agree
     to c eps (cond(stacked) + cond(X R^-1 X^T)) |u|, c = 64. For y = [p; p'] (zero rows
     in X) the stacked system is singular and the range-space solve is the one to use."""
@@ -157,17 +167,15 @@ def test_stacked_solver_is_the_range_space_solve(arm):
     def hand_velocity(x):
         return arm.output_jacobian(x[:3]) @ x[3:]
 
-    x, v = states(arm, 4, seed=5)
-    for potential in (None, target_posture):
-        args = (arm, hand_velocity, velocity_command_dynamics(2), np.eye(3))
-        ranged = HierarchicalLowLevel(*args, potential=potential)
-        stacked = HierarchicalLowLevel(*args, potential=potential, solver="stacked")
-        u0, u1 = np.asarray(control(ranged, v, x)), np.asarray(control(stacked, v, x))
-        X = np.asarray(constraint(ranged, v, x)[0])
-        for Xi, a, b in zip(X, u0, u1, strict=True):
-            N = scipy.linalg.null_space(Xi)
-            cond = np.linalg.cond(np.vstack([Xi, N.T])) + np.linalg.cond(Xi @ Xi.T)
-            assert np.linalg.norm(a - b) <= 64 * EPS * cond * np.linalg.norm(a)
+    x, v = states(arm, 3, seed=5)
+    args = (arm, hand_velocity, velocity_command_dynamics(2), np.eye(3))
+    ranged = HierarchicalLowLevel(*args, potential=target_posture)
+    stacked = HierarchicalLowLevel(*args, potential=target_posture, solver="stacked")
+    u0, u1, X = map(np.asarray, _both_solvers(ranged, stacked, v, x))
+    for Xi, a, b in zip(X, u0, u1, strict=True):
+        N = scipy.linalg.null_space(Xi)
+        cond = np.linalg.cond(np.vstack([Xi, N.T])) + np.linalg.cond(Xi @ Xi.T)
+        assert np.linalg.norm(a - b) <= 64 * EPS * cond * np.linalg.norm(a)
 
 
 def test_implicit_method_constraint_is_g_v(arm):

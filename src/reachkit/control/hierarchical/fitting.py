@@ -273,12 +273,16 @@ def hand_model_data(chain: AbstractMechanicalPlant, states, torques, weight: flo
     (`hand_force`) and the control cost r = weight |tau|^2 (N,) (section 5.1: weight =
     w dt)."""
     states, torques = jnp.asarray(states, jnp.float64), jnp.asarray(torques, jnp.float64)
-    return {
-        "y": np.asarray(jax.vmap(chain.hand_state)(states)),
-        "pdd": np.asarray(task_rates(chain, chain.hand_state, states, torques))[:, chain.ny :],
-        "force": np.asarray(hand_force(chain, states, torques)),
-        "r": weight * np.sum(np.square(np.asarray(torques)), axis=1),
-    }
+    y, pdd, force = map(np.asarray, _hand_model_arrays(chain, states, torques))
+    r = weight * np.sum(np.square(np.asarray(torques)), axis=1)
+    return {"y": y, "pdd": pdd, "force": force, "r": r}
+
+
+@eqx.filter_jit
+def _hand_model_arrays(chain: AbstractMechanicalPlant, states, torques):
+    """y, p'' and v~ of `hand_model_data` in one compiled program."""
+    pdd = task_rates(chain, chain.hand_state, states, torques)[:, chain.ny :]
+    return jax.vmap(chain.hand_state)(states), pdd, hand_force(chain, states, torques)
 
 
 def fit_hand_model(data: dict, *, affine: bool) -> HandModel:
