@@ -233,14 +233,15 @@ class TLPFig4(Experiment):
             np.all(np.isfinite(v)) for k, v in result.items() if k.startswith("n") and "/" in k
         )
         reaching = ("hierarchical", "operational_space", *KINEMATIC)
-        worst, singular = 0.0, 0
+        worst, singular, states, above, everywhere = 0.0, 0, 0, 0, 0.0
         for n in dofs:
             regular = result[f"n{n}/allowance"] <= RESIDUAL
             singular += int(np.sum(~regular))
-            for name in reaching:
-                worst = max(
-                    worst, float(np.max(result[f"n{n}/{name}/residual"][regular], initial=0))
-                )
+            states += regular.size
+            residuals = np.max([result[f"n{n}/{name}/residual"] for name in reaching], axis=0)
+            worst = max(worst, float(np.max(residuals[regular], initial=0)))
+            above += int(np.sum(residuals > RESIDUAL))
+            everywhere = max(everywhere, float(np.max(residuals)))
         literal, literal_gap = 0.0, 0.0
         for n in dofs:
             regular = result[f"n{n}/allowance"] <= RESIDUAL
@@ -265,8 +266,10 @@ class TLPFig4(Experiment):
                 worst,
                 "<=",
                 RESIDUAL,
-                note=f"{singular} states near singular configurations left out (allowance "
-                f"{ROUND_OFF:g} eps cond(J M^-1)^2 cond(M) |p''*| above the bound).",
+                note=f"{singular} of {states} states left out as near singular (allowance "
+                f"{ROUND_OFF:g} eps cond(J M^-1)^2 cond(M) |p''*| above the bound, a "
+                f"worst-case bound); over all states, {above} have a residual above "
+                f"{RESIDUAL:g} m/s^2 and the largest is {everywhere:.3g} m/s^2.",
             ),
             invariant(
                 "the literal kinematic recipe misses by Jdot qd (in round-off allowances)",
