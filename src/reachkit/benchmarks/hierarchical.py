@@ -207,7 +207,7 @@ def report(rows: Rows, console) -> None:
         f"Goal: under {FIG4_GOAL:g} s for the 9 manipulators at {STATES:,} states: {verdict}"
     )
     step = Table(
-        title="One low-level step of the Panda (7 DOF), y = [p; p'], microseconds per state"
+        title="One low-level step of the Panda (7 DOF), y = (p, p'), microseconds per state"
     )
     for column in ("batch", "hierarchical", "hierarchical + QP", "operational space", "QP / OS"):
         step.add_column(column, justify="right")
