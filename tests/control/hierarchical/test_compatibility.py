@@ -82,6 +82,25 @@ def test_invertible_x_matches_scipy_expm(seed, k, scale):
     np.testing.assert_allclose(step(X), reference, rtol=0, atol=bound)
 
 
+def expm_minus_identity(X):
+    """exp(X) - I in extended precision (np.longdouble, 64-bit mantissa on x86-64): the
+    Taylor series of F(Y) = exp(Y) - I at Y = X / 2^j with |Y|_1 <= 1/2 (30 terms, below
+    extended precision), then F(2Y) = F(Y)^2 + 2 F(Y) j times, which never subtracts I.
+    SciPy's expm is not accurate enough as this reference: at X = [[0.352, -0.170],
+    [-0.185, 4.163]] (eigenvalues 0.34 and 4.17) it is off by about 3,000 eps relative
+    (hypothesis found it), against a few eps for the block exponential."""
+    Y = np.asarray(X, np.longdouble)
+    squarings = max(0, math.ceil(math.log2(max(float(np.linalg.norm(X, 1)), 1e-300) / 0.5)))
+    Y = Y / np.longdouble(2) ** squarings
+    term, F = Y.copy(), Y.copy()
+    for n in range(2, 30):
+        term = term @ Y / n
+        F = F + term
+    for _ in range(squarings):
+        F = F @ F + 2 * F
+    return F
+
+
 @settings(max_examples=25, deadline=None)
 @given(st.integers(0, 10_000), st.integers(1, 6), st.integers(0, 5))
 def test_defining_identity_holds_for_singular_x(seed, k, rank):
@@ -90,13 +109,16 @@ def test_defining_identity_holds_for_singular_x(seed, k, rank):
     rank = min(rank, k)
     X = rng.normal(size=(k, rank)) @ rng.normal(size=(rank, k)) / np.sqrt(k)
     T = np.asarray(step(X))
-    target = scipy.linalg.expm(X) - np.eye(k)
-    # T is a block of expm([[X, I], [0, 0]]): scaling and squaring takes s squarings,
+    target = expm_minus_identity(X).astype(float)
+    # T is a block of E = expm([[X, I], [0, 0]]): scaling and squaring takes s squarings,
     # s = ceil(log2(|block|_1 / theta_13)) (Higham 2005, theta_13 = 5.37), and each can
-    # double the relative error of the Pade approximant.
+    # double the normwise relative error of the Pade approximant, c k eps |E|_1 (c =
+    # 64); T X errs by that times |X|_1, and an entry by at most the 1-norm. The
+    # reference is exact to double precision (`expm_minus_identity`).
     block_norm = max(np.linalg.norm(X, 1), 1.0)
     squarings = max(0, math.ceil(math.log2(block_norm / 5.37)))
-    scale = 2**squarings * 64 * k * EPS * max(np.abs(target).max(), 1.0) * max(np.abs(X).max(), 1.0)
+    block_exponential = max(np.linalg.norm(target, 1), np.linalg.norm(T, 1)) + 1.0
+    scale = 2**squarings * 64 * k * EPS * block_exponential * block_norm
     np.testing.assert_allclose(T @ X, target, rtol=0, atol=scale)
     np.testing.assert_allclose(X @ T, target, rtol=0, atol=scale)
 
