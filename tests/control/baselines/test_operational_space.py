@@ -182,10 +182,16 @@ def test_hand_acceleration_from_terms_is_the_forward_dynamics(arm):
 
     q, qd, _ = database(arm, 1, seed=5)
     taus = jnp.asarray(np.random.default_rng(5).normal(size=(3, 4)))
-    terms = hand_terms(arm, q[0], qd[0])
-    expected = jnp.stack([hand_acceleration(arm, q[0], qd[0], tau) for tau in taus])
-    np.testing.assert_allclose(at_hand(terms, taus), expected, rtol=1e-10, atol=1e-10)
-    np.testing.assert_allclose(at_hand(terms, taus[0]), expected[0], rtol=1e-10, atol=1e-10)
+
+    @jax.jit  # one compiled program (eagerly, the dynamics' many small operations dominate)
+    def both(q, qd, taus):
+        terms = hand_terms(arm, q, qd)
+        expected = jax.vmap(lambda tau: hand_acceleration(arm, q, qd, tau))(taus)
+        return at_hand(terms, taus), at_hand(terms, taus[0]), expected
+
+    stack, one, expected = both(q[0], qd[0], taus)
+    np.testing.assert_allclose(stack, expected, rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(one, expected[0], rtol=1e-10, atol=1e-10)
 
 
 def test_damped_least_squares_minimizes_its_penalized_cost(arm):

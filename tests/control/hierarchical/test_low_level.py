@@ -132,17 +132,20 @@ def test_potential_lowers_the_cost_of_eq_12(arm):
     plain = HierarchicalLowLevel(*args)
     shaped = HierarchicalLowLevel(*args, potential=target_posture)
     x, v = states(arm, 4, seed=2)
-    u0, u1 = control(plain, v, x), control(shaped, v, x)
-    X, c = constraint(shaped, v, x)
-    np.testing.assert_allclose(jnp.einsum("bij,bj->bi", X, u1), c, rtol=0, atol=1e-9)
 
     def cost(x, u):
         return 0.5 * u @ u + (arm.drift(x) + arm.control_matrix(x) @ u) @ jax.grad(target_posture)(
             x
         )
 
-    costs = jax.jit(jax.vmap(cost))
-    before, after = costs(x, u0), costs(x, u1)
+    @eqx.filter_jit  # one compiled program for both low levels and the costs
+    def outcome(plain, shaped, v, x):
+        u0, u1 = jax.vmap(plain.control)(v, x), jax.vmap(shaped.control)(v, x)
+        X, c = jax.vmap(shaped.constraint)(v, x)
+        return u1, X, c, jax.vmap(cost)(x, u0), jax.vmap(cost)(x, u1)
+
+    u1, X, c, before, after = outcome(plain, shaped, v, x)
+    np.testing.assert_allclose(jnp.einsum("bij,bj->bi", X, u1), c, rtol=0, atol=1e-9)
     assert np.all(np.asarray(after) <= np.asarray(before) + 1e-12 * np.abs(np.asarray(before)))
     assert np.any(np.asarray(after) < np.asarray(before))
 
