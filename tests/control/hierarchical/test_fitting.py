@@ -290,8 +290,13 @@ def test_hand_model_recovers_an_affine_second_order_model_and_its_cost():
     np.testing.assert_allclose(
         model.R, R, rtol=0, atol=64 * EPS * np.linalg.cond(products) * np.abs(R).max()
     )
-    assert model.stats["pdd_explained"] == pytest.approx(1.0, abs=1e-12)
-    assert model.stats["R_min_eigenvalue"] == pytest.approx(np.linalg.eigvalsh(R).min(), rel=1e-9)
+    # The fitted p'' errs by at most tol per coefficient times |features|_1 per sample,
+    # so the unexplained share is below that squared over the variance of p''.
+    miss = tol * np.abs(features).sum(axis=1).max()
+    assert 1 - model.stats["pdd_explained"] <= miss**2 / data["pdd"].var(axis=0).min()
+    # Weyl: the eigenvalues move by at most |R_fit - R|_2 <= 2 max|R_fit - R| (2 x 2).
+    R_error = 2 * np.abs(model.R - R).max()
+    assert abs(model.stats["R_min_eigenvalue"] - np.linalg.eigvalsh(R).min()) <= R_error + 4 * EPS
     without = fit_hand_model(data, affine=False)  # eq. (58) as printed: f0 unexplained
     assert without.stats["pdd_explained"] < model.stats["pdd_explained"]
     assert np.all(np.asarray(without.dynamics.f0) == 0)
@@ -320,9 +325,12 @@ def test_hand_model_data_is_the_forward_dynamics_at_the_hand():
     )
     for i, tau in enumerate(torques):
         cond = np.linalg.cond(M[i])
-        np.testing.assert_allclose(
-            data["y"][i], np.concatenate([p[i], J[i] @ states[i, 2:]]), rtol=1e-14
+        # The same formulas in two programs: a few roundings of the reach and of |J| |qd|.
+        size = np.concatenate(
+            [np.full(2, arm.output_reach()), np.abs(J[i]) @ np.abs(states[i, 2:])]
         )
+        y = np.concatenate([p[i], J[i] @ states[i, 2:]])
+        assert np.all(np.abs(data["y"][i] - y) <= 16 * EPS * size)
         scale = np.abs(J[i]).max() * np.abs(qdd[i]).max() + np.abs(expected[i]).max()
         np.testing.assert_allclose(
             data["pdd"][i], expected[i], rtol=0, atol=64 * EPS * cond * scale

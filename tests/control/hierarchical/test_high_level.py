@@ -104,12 +104,17 @@ def test_integrator_lqr_gain_against_python_control():
 
 def test_composed_gain_is_the_closed_loop_of_the_three_levels():
     """Eq. (62): u = K (g (H x)) for every x (a scalar g and a matrix g), to the round-off
-    of the products; shapes that do not chain are refused."""
+    of the products: four products of inner dimension at most 5, each within 5 eps of
+    the absolute values' product (Higham 3.5), so 20 eps |K| |g| |H| |x| entrywise;
+    shapes that do not chain are refused."""
     rng = np.random.default_rng(0)
     K, H, x = rng.normal(size=(3, 2)), rng.normal(size=(2, 5)), rng.normal(size=5)
+    eps = np.finfo(float).eps
     for g in (-1.5, rng.normal(size=(2, 2))):
-        direct = K @ (np.asarray(g) * np.eye(2) if np.ndim(g) == 0 else g) @ (H @ x)
-        np.testing.assert_allclose(composed_gain(K, g, H) @ x, direct, rtol=1e-14, atol=1e-14)
+        G = np.asarray(g) * np.eye(2) if np.ndim(g) == 0 else g
+        direct = K @ G @ (H @ x)
+        size = np.abs(K) @ np.abs(G) @ np.abs(H) @ np.abs(x)
+        assert np.all(np.abs(composed_gain(K, g, H) @ x - direct) <= 20 * eps * size)
     assert composed_gain(np.ones(3), 2.0, np.ones(4)).shape == (3, 4)
     with pytest.raises(ValueError, match="must chain"):
         composed_gain(K, np.ones((2, 3)), H)

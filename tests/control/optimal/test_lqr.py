@@ -255,23 +255,34 @@ def test_status_reports_a_failed_factorization_inside_jit():
 
 def test_stationary_lqr_is_dlqr_and_serves_uncontrollable_constant_states():
     """Controllable (A, B): the first knot equals `control.dlqr`'s gain to the bound of
-    the test above (the horizon 300 contracts the initial error below round-off), and
-    the reported change is that small too. With a constant state appended (x = [x_c;
-    1], A = [[A_c, a], [0, 1]]: an uncontrollable mode of eigenvalue 1, outside a DARE
-    solver's assumptions) and Q = 0 on it, the law on x_c is the same gain and the
-    constant's column steers to the least-cost steady state: L [x_c*; 1] = u* with
-    x_c* = A_c x_c* + a + B u*, checked with the steady state from the KKT system of
-    min x'Qx + u'Ru."""
+    the test above (1e-12 relative: the horizon 300 contracts the initial error below
+    round-off), and `change` is |L_0 - L_150| / |L_0| of `discrete_lqr`'s knots (to
+    that bound on each gain). With a constant state appended (x = [x_c; 1], A = [[A_c,
+    a], [0, 1]]: an uncontrollable mode of eigenvalue 1, outside a DARE solver's
+    assumptions) and Q = 0 on it, the recursion's x_c block is the original one
+    (A is block triangular and Q, B vanish on the constant), so the gain's x_c columns
+    are the same gain, to the same bound; the constant's column steers to the
+    least-cost steady state: L [x_c*; 1] = -u* with x_c* = A_c x_c* + a + B u*, from
+    the KKT system of min x'Qx + u'Ru, to the gain's bound and the KKT solve's
+    round-off (64 eps cond(KKT))."""
     rng = np.random.default_rng(3)
     A, B = random_system(rng, 3, 2)
     Q, R = random_psd(rng, 3) + np.eye(3), random_psd(rng, 2) + np.eye(2)
     K, _, _ = control.dlqr(A, B, Q, R)
+    bound = 1e-12 * np.abs(K).max()
     result = stationary_lqr(A, B, Q, R, 300)
-    np.testing.assert_allclose(result.gain, K, rtol=0, atol=1e-12 * np.abs(K).max())
-    assert result.change <= 1e-12 and result.condition >= 1.0
+    np.testing.assert_allclose(result.gain, K, rtol=0, atol=bound)
+    solution = discrete_lqr(A, B, Q, R, np.zeros((3, 3)), horizon=300)
+    gains = np.asarray(solution.gains)
+    change = np.linalg.norm(gains[0] - gains[150]) / np.linalg.norm(gains[0])
+    assert abs(result.change - change) <= 2 * np.sqrt(6) * bound / np.linalg.norm(gains[0])
+    # cond(R + B'S_1 B): S_1 to the same relative bound, which moves cond by at most
+    # 2 cond times it.
+    cond = np.linalg.cond(R + B.T @ np.asarray(solution.S[1]) @ B)
+    assert result.condition == pytest.approx(cond, rel=2 * cond * 1e-12)
     A1, B1, Q1, a = _with_constant(A, B, Q, rng)
     gain = stationary_lqr(A1, B1, Q1, R, 300).gain
-    np.testing.assert_allclose(gain[:, :3], K, rtol=0, atol=1e-11 * np.abs(K).max())
+    np.testing.assert_allclose(gain[:, :3], K, rtol=0, atol=bound)
     kkt = np.block(
         [
             [Q, np.zeros((3, 2)), (A - np.eye(3)).T],
@@ -281,8 +292,9 @@ def test_stationary_lqr_is_dlqr_and_serves_uncontrollable_constant_states():
     )
     steady = np.linalg.solve(kkt, np.concatenate([np.zeros(5), -a]))
     x_star, u_star = steady[:3], steady[3:5]
-    scale = np.abs(gain).max() * (np.abs(x_star).max() + 1)
-    np.testing.assert_allclose(-gain @ np.append(x_star, 1.0), u_star, rtol=0, atol=1e-10 * scale)
+    kkt_error = 64 * EPS * np.linalg.cond(kkt) * np.abs(steady).max()
+    atol = bound * (np.abs(x_star).sum() + 1) + (np.abs(gain).sum(axis=1).max() + 1) * kkt_error
+    np.testing.assert_allclose(-gain @ np.append(x_star, 1.0), u_star, rtol=0, atol=atol)
     with pytest.raises(ValueError, match="steps must be an integer >= 2"):
         stationary_lqr(A, B, Q, R, 1)
     with pytest.raises(ValueError, match="positive semidefinite"):
