@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 from rich.console import Console
 
+from reachkit._linalg import null_vector
 from reachkit.benchmarks import multiref
 from reachkit.benchmarks.runner import report_multiref
 from reachkit.control.multiref.controller import MultiReferential
@@ -85,11 +86,12 @@ def test_numpy_step_agrees_with_the_jax_step(ctrl, problem):
     assert np.all(multiref.agreement(ours, theirs)[checked] <= bound[checked])
 
 
-def test_numpy_box_step_agrees_with_the_librarys_when_a_bound_acts():
-    """Random 3 x 4 Jacobians [m/rad], joint 0 boxed tightly, the others loosely, so at
-    most joint 0 is fixed and the free Jacobian keeps full row rank. Both passes solve
-    the same damped Gram systems: the results differ by c eps cond(J_free)^2 times the
-    scale of the solution (|offset| + |J^+ rhs| <= 2 |offset| + |d|), c = 10."""
+def test_numpy_line_step_agrees_with_the_librarys_when_a_bound_acts():
+    """Random 3 x 4 Jacobians [m/rad] (the null vector's entries of order 1), joint 0
+    boxed tightly, the others loosely, so at most joint 0's bound sets s. Both solve
+    the same damped Gram systems and divide by the same null-vector entry: the results
+    differ by c eps cond(J)^2 times the scale of the solution (|offset| + |J^+ rhs| <=
+    2 |offset| + |d|) over |v_0| (s = (bound - u_0) / v_0), c = 10."""
     rng = np.random.default_rng(3)
     n_rows = 64
     jac = rng.normal(0.0, 0.1, (n_rows, 3, 4))
@@ -100,16 +102,28 @@ def test_numpy_box_step_agrees_with_the_librarys_when_a_bound_acts():
     ours = np.asarray(
         jax.vmap(box_constrained_step)(*map(jnp.asarray, (jac, offset, correction, lower, upper)))
     )
-    theirs = multiref.box_constrained_step(jac, offset, correction, lower, upper)
+    theirs = multiref.line_step(jac, offset, correction, lower, upper)
     fixed = np.abs(theirs[:, 0]) == width[0]
     assert 0 < fixed.sum() < n_rows, "pick a seed where the bound acts on some rows only"
-    free = np.where(fixed[:, None, None], jac * np.array([0.0, 1, 1, 1]), jac)
-    free_cond = np.where(fixed, np.linalg.cond(free[:, :, 1:]), np.linalg.cond(jac))
+    rate = np.abs(multiref.null_vector(jac)[:, 0])
     scale = 2 * np.linalg.norm(offset, axis=-1) + np.linalg.norm(theirs, axis=-1)
-    bound = 10 * EPS * free_cond**2 * scale
+    bound = 10 * EPS * np.linalg.cond(jac) ** 2 * scale / np.where(fixed, rate, 1.0)
     gap = np.abs(ours - theirs).max(axis=-1)
     assert np.all(gap <= bound), (gap / bound).max()
     assert np.all((theirs >= lower) & (theirs <= upper))
+
+
+def test_numpy_null_vector_is_the_librarys():
+    """Both are the cofactor vector over its norm (determinants by LU in NumPy, written
+    out in JAX): equal to c eps cond(J)^2 (each minor's relative error is about its
+    condition times eps), c = 10, and J v = 0 to the same order times |J|."""
+    jac = np.random.default_rng(4).normal(0.0, 0.1, (64, 3, 4))
+    theirs = multiref.null_vector(jac)
+    ours = np.asarray(jax.vmap(null_vector)(jnp.asarray(jac)))
+    bound = 10 * EPS * np.linalg.cond(jac) ** 2
+    assert np.all(np.abs(ours - theirs).max(-1) <= bound)
+    residual = np.linalg.norm(np.einsum("bmn,bn->bm", jac, theirs), axis=-1)
+    assert np.all(residual <= bound * np.linalg.norm(jac, 2, axis=(-2, -1)))
 
 
 def test_numpy_step_needs_the_hoap2_controller_with_avoidance(ctrl):

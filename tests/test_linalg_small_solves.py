@@ -2,11 +2,14 @@
 up to UNROLL_MAX, column by column up to COLUMNS_MAX, cho_solve above) against NumPy
 on random SPD matrices, batched, under jit and vmap; `lu_solve` (pivoted elimination)
 against the backward error bound of LU with partial pivoting; `condition_bound`
-against NumPy's condition number; `right_inverse_apply` against NumPy's pseudo-inverse
+against NumPy's condition number; `null_vector` against the SVD's null space;
+`right_inverse_apply` against NumPy's pseudo-inverse
 at full row rank, its minimum-norm property, and its damping where J loses rank
 exactly."""
 
 from __future__ import annotations
+
+import math
 
 import jax
 import numpy as np
@@ -22,6 +25,7 @@ from reachkit._linalg import (
     cholesky_solve,
     condition_bound,
     lu_solve,
+    null_vector,
     right_inverse_apply,
     semidefinite_solve,
     spd_solve,
@@ -41,6 +45,7 @@ semidefinite = jax.jit(jax.vmap(semidefinite_solve))
 lu = jax.jit(lu_solve)
 lu_vmapped = jax.jit(jax.vmap(lu_solve))
 condition = jax.jit(condition_bound)
+null = jax.jit(null_vector)
 
 seeds = st.integers(0, 2**32 - 1)
 
@@ -298,3 +303,38 @@ def test_semidefinite_solve_solves_consistent_rank_deficient_systems(seed, k, da
         np.testing.assert_allclose(
             Xi.T @ yi, Xi.T @ reference, rtol=0, atol=np.sqrt(gap * 2 * k * bound) + bound
         )
+
+
+@settings(max_examples=20, deadline=None)
+@given(seeds, st.integers(1, 3), st.integers(0, 4))
+def test_null_vector_spans_the_null_space(seed, m, log_cond):
+    """J (m, m + 1) = U diag(s) V^T, s from 1 down to 10^-log_cond: v is the SVD's last
+    right singular vector up to sign. Each cofactor is a sum of m! products of m
+    entries, off by at most about 2 m m! eps |J|^m, while |c| = s_1 ... s_m (Cauchy-Binet):
+    v is off by 4 m m! eps cond(J)^(m - 1) at most (the normalization at most doubles
+    it). For m = 2 it is the cross product of the rows."""
+    rng = np.random.default_rng(seed)
+    s = np.logspace(0, -log_cond, m)
+    u, v_basis = orthogonal(rng, m), orthogonal(rng, m + 1)
+    jac = u @ np.hstack([np.diag(s), np.zeros((m, 1))]) @ v_basis.T
+    v = np.asarray(null(jac))
+    exact = v_basis[:, -1] * np.sign(v_basis[:, -1] @ v)
+    bound = 4 * m * math.factorial(m) * EPS * (s[0] / s[-1]) ** (m - 1)
+    assert np.linalg.norm(v - exact) <= bound
+    assert abs(np.linalg.norm(v) - 1) <= (m + 2) * EPS
+    if m == 2:
+        cross = np.cross(jac[0], jac[1])
+        assert np.linalg.norm(v - cross / np.linalg.norm(cross)) <= bound
+
+
+def test_null_vector_is_zero_where_the_cofactors_vanish_and_rejects_other_shapes():
+    """A zero row puts a zero factor in every product of every minor: c = 0 exactly, and
+    v = 0 (not a division by zero)."""
+    rng = np.random.default_rng(7)
+    for m in (1, 2, 3):
+        jac = rng.standard_normal((m, m + 1))
+        jac[-1] = 0.0
+        assert np.array_equal(np.asarray(null(jac)), np.zeros(m + 1))
+    for shape in ((2, 4), (4, 5), (3, 3)):
+        with pytest.raises(ValueError, match="m x \\(m \\+ 1\\)"):
+            null_vector(np.ones(shape))

@@ -27,6 +27,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import jax.scipy.linalg as jsl
 import numpy as np
+from jax import Array
 from numpy.typing import ArrayLike
 
 
@@ -333,3 +334,50 @@ def right_inverse_apply(jacobian, rhs, *, solution: bool = True):
     gram = gram + delta[..., None, None] * jnp.eye(m)
     dual = spd_solve(gram, rhs)
     return jnp.einsum("...mn,...m->...n", jacobian, dual) if solution else dual
+
+
+def _small_determinant(columns: list) -> Array:
+    """det of the k x k matrix (k <= 3) given by its columns (..., k) each, written out
+    (Laplace expansion; no pivoting, so no gather under vmap)."""
+    k = len(columns)
+    a = [[column[..., i] for column in columns] for i in range(k)]
+    if k == 1:
+        return a[0][0]
+    if k == 2:
+        return a[0][0] * a[1][1] - a[0][1] * a[1][0]
+    return (
+        a[0][0] * (a[1][1] * a[2][2] - a[1][2] * a[2][1])
+        - a[0][1] * (a[1][0] * a[2][2] - a[1][2] * a[2][0])
+        + a[0][2] * (a[1][0] * a[2][1] - a[1][1] * a[2][0])
+    )
+
+
+#: The largest m for which `null_vector` writes its cofactors out.
+NULL_VECTOR_MAX = 3
+
+
+def null_vector(matrix) -> Array:
+    """The unit vector spanning the null space of A (..., m, m + 1), m <= NULL_VECTOR_MAX
+    (a task of up to 3 outputs on a chain with one redundant joint); 0 where every
+    cofactor vanishes (a zero row, say).
+
+    The cofactor vector c_j = (-1)^j det(A with column j deleted) satisfies A c = 0
+    (row i of A c is the determinant of A with row i repeated on top) and |c| = sqrt(det
+    A A^T) (Cauchy-Binet), so c / |c| spans the null space wherever A has full row rank;
+    its sign is the one of the generalized cross product (for m = 2, c = a_1 x a_2 of
+    the rows). Each entry of c is a sum of m! products, so it carries an error of about
+    m! m eps |A|^m: the direction is accurate to about that over |c| (up to m! m eps
+    cond(A)^(m-1) for a well-scaled A), and not determined where A has rank < m (the
+    cofactors are then round-off)."""
+    m, n = matrix.shape[-2:]
+    if not (n == m + 1 and 1 <= m <= NULL_VECTOR_MAX):
+        raise ValueError(
+            f"null_vector takes an m x (m + 1) matrix with m <= {NULL_VECTOR_MAX}, got {m} x {n}"
+        )
+    columns = [matrix[..., :, j] for j in range(n)]
+    cofactors = jnp.stack(
+        [(-1) ** j * _small_determinant(columns[:j] + columns[j + 1 :]) for j in range(n)],
+        axis=-1,
+    )
+    norm = jnp.linalg.norm(cofactors, axis=-1, keepdims=True)
+    return jnp.where(norm > 0, cofactors / jnp.where(norm > 0, norm, 1.0), 0.0)

@@ -11,13 +11,14 @@ LENGTH_UNIT), at gamma = GAMMA (its Fig. 9 gamma).
   (float64), on one thread and with the batch split over `default_workers` threads
   (as a sweep's streams run), against `NumpyMultiref.advance`, the same step written
   in NumPy on the same batch: batched closed-form kinematics of hoap2_arm, eq. (14)
-  by a batched 3 x 3 `np.linalg.solve`, eq. (27) by `box_constrained_step`, the
-  library's active-set passes (vectorized, until no row changes) with its
-  delta-damped right inverse J^T (J J^T + delta I)^-1 (`right_inverse`). They run
-  alternately in the same process; the row carries their largest disagreement after
-  `steps` steps and the fraction of trajectories that agree within `round_off_bound` (the others are
-  those where eq. 27's active set fixed two joints: the free Jacobian then loses
-  rank, and round-off, not the step, sets the result, `right_inverse`). Ratio =
+  by a batched 3 x 3 `np.linalg.solve`, eq. (27) by `line_step`, the library's
+  closed-form box-constrained step on the null line of J_T (one redundant joint),
+  with its delta-damped right inverse J^T (J J^T + delta I)^-1 (`right_inverse`) and
+  cofactor null vector (`null_vector`, `np.linalg.det`). They run alternately in the
+  same process; the row carries their largest disagreement after `steps` steps and
+  the fraction of trajectories that agree within `round_off_bound` (the others are
+  those where J_T lost rank or a box bound set the step through a joint that the null
+  line barely moves, which divides the round-off by its rate, `round_off_bound`). Ratio =
   reachkit / NumPy per trajectory-step; the threaded ratio (the machine's throughput)
   below GOAL_RATIO meets the goal of "at least 10x NumPy".
 - sweep: `reachkit.analysis.convergence` (`initial_states`, then `converge`: STREAMS
@@ -71,7 +72,11 @@ from ..analysis.convergence import (
 )
 from ..control.multiref.coherence import coherence
 from ..control.multiref.controller import MultiReferential, MultirefState
-from ..control.multiref.target_manifold import analytic_manifold, box_constrained_target_update
+from ..control.multiref.target_manifold import (
+    PINNED,
+    analytic_manifold,
+    box_constrained_target_update,
+)
 from ..experiments.hersch_billard.hb_fig7 import LENGTH_UNITS, HBFig7
 from ..plants.inverse_kinematics import hoap2_link_lengths
 from .composition import alternating_best_times
@@ -138,90 +143,57 @@ def right_inverse(jac: np.ndarray, rhs: np.ndarray, solution: bool = True) -> np
     return np.einsum("bmn,bm->bn", jac, dual) if solution else dual
 
 
-def _face_solve(jac, offset, correction, fixed, value):
-    """`target_manifold._face_solve` batched: the minimizer (B, n) with the fixed joints
-    at value, and its multiplier (B, m)."""
-    free = jac * ~fixed[:, None, :]
-    moved = np.where(fixed, 0.0, offset)
-    rhs = np.einsum("bmn,bn->bm", free, moved) + correction
-    rhs = rhs - np.einsum("bmn,bn->bm", jac, np.where(fixed, value, 0.0))
-    dual = right_inverse(free, rhs, solution=False)
-    return np.where(fixed, value, np.einsum("bmn,bm->bn", free, dual) - moved), dual
+def null_vector(jac: np.ndarray) -> np.ndarray:
+    """`reachkit._linalg.null_vector` batched: the unit cofactor vector (B, n) of J (B,
+    m, m + 1), c_j = (-1)^j det(J without column j) (`np.linalg.det`), 0 where J has
+    rank < m."""
+    n = jac.shape[-1]
+    cofactors = np.stack(
+        [(-1) ** j * np.linalg.det(np.delete(jac, j, axis=-1)) for j in range(n)], axis=-1
+    )
+    norm = np.linalg.norm(cofactors, axis=-1, keepdims=True)
+    return np.where(norm > 0, cofactors / np.where(norm > 0, norm, 1.0), 0.0)
 
 
-def _wrong_signs(jac, offset, step, dual, fixed, at_upper):
-    gradient = offset + step - np.einsum("bmn,bm->bn", jac, dual)
-    return np.where(fixed, np.where(at_upper, gradient, -gradient), 0.0)
+def _slopes(s, first, second, weight):
+    """f'(s) / 2 of `line_step`'s box violation at s (B, k), the joints' intervals
+    (B, n) and weights v_j^2 (B, n) (0 for pinned joints): (B, k)."""
+    above = np.maximum(s[..., None] - second[:, None, :], 0.0)
+    below = np.maximum(first[:, None, :] - s[..., None], 0.0)
+    return np.sum(weight[:, None, :] * (above - below), axis=-1)
 
 
-def _one_hot(index: np.ndarray, n: int, flag: np.ndarray) -> np.ndarray:
-    out = np.zeros((len(index), n), bool)
-    out[np.arange(len(index)), index] = flag
-    return out
-
-
-def feasible_step(jac, correction, lower_step, upper_step):
-    """`target_manifold.feasible_step` batched in NumPy: up to 2 n passes, ending at the
-    first that changes no row (as the library's `lax.while_loop` does)."""
-    batch, m, n = jac.shape
-    zero = np.zeros((batch, n))
-    fixed, value = np.zeros((batch, n), bool), zero.copy()
-    step, dual = _face_solve(jac, zero, correction, fixed, value)
-    for _ in range(2 * n):
-        excess = np.where(fixed, 0.0, np.maximum(step - upper_step, lower_step - step))
-        wrong = _wrong_signs(jac, zero, step, dual, fixed, value >= upper_step)
-        add = (excess.max(axis=1) > 0) & ((~fixed).sum(axis=1) > m)
-        add_one = _one_hot(excess.argmax(axis=1), n, add)
-        drop_one = _one_hot(wrong.argmax(axis=1), n, ~add & (wrong.max(axis=1) > 0))
-        if not (add_one | drop_one).any():
-            break
-        value = np.where(add_one, np.clip(step, lower_step, upper_step), value)
-        fixed = (fixed | add_one) & ~drop_one
-        value = np.where(fixed, value, 0.0)
-        step, dual = _face_solve(jac, zero, correction, fixed, value)
-    return step
-
-
-def box_constrained_step(
+def line_step(
     jac: np.ndarray,
     offset: np.ndarray,
     correction: np.ndarray,
     lower_step: np.ndarray,
     upper_step: np.ndarray,
 ) -> np.ndarray:
-    """`target_manifold.box_constrained_step` batched in NumPy: the step d (B, n)
-    minimizing |offset + d|^2 u.c. J d = correction, lower_step <= d <= upper_step, by
-    the same primal active set from `feasible_step`'s start (up to 3 n passes until
-    every row has stopped, the rows that stopped held), clipped to the box. jac (B, m,
-    n), offset (B, n), correction (B, m), bounds (B, n)."""
-    batch, m, n = jac.shape
-    step = feasible_step(jac, correction, lower_step, upper_step)
-    lower, upper = np.minimum(lower_step, step), np.maximum(upper_step, step)
-    fixed, at_upper = np.zeros((batch, n), bool), np.zeros((batch, n), bool)
-    done = np.zeros(batch, bool)
-    rows = np.arange(batch)
-    for _ in range(3 * n):
-        if done.all():
-            break
-        target, dual = _face_solve(jac, offset, correction, fixed, step)
-        direction = target - step
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ratios = np.where(direction > 0, upper - step, lower - step) / direction
-        ratios = np.where(fixed | (direction == 0), np.inf, ratios)
-        blocking = ratios.argmin(axis=1)
-        ratio = ratios[rows, blocking]
-        blocked = ratio < 1
-        meets = _one_hot(blocking, n, blocked)
-        bound = np.where(direction > 0, upper, lower)
-        moved = np.where(meets, bound, step + np.minimum(ratio, 1.0)[:, None] * direction)
-        wrong = _wrong_signs(jac, offset, target, dual, fixed, at_upper)
-        release = _one_hot(wrong.argmax(axis=1), n, ~blocked & (wrong.max(axis=1) > 0))
-        room = (~fixed).sum(axis=1) > m
-        live = ~done[:, None]
-        fixed = np.where(live, (fixed | (meets & room[:, None])) & ~release, fixed)
-        at_upper = np.where(live & meets, direction > 0, at_upper)
-        step = np.where(live, np.where(blocked[:, None], moved, target), step)
-        done = done | (blocked & ~room) | (~blocked & ~release.any(axis=1))
+    """`target_manifold.line_step` batched in NumPy: the step d (B, n) minimizing
+    |offset + d|^2 u.c. J d = correction, lower_step <= d <= upper_step for J (B, m, m +
+    1), u + s v on the null line with s the minimizer of the box violation closest to 0
+    (the same breakpoints and interpolation), clipped to the box. offset (B, n),
+    correction (B, m), bounds (B, n)."""
+    unconstrained = right_inverse(jac, np.einsum("bmn,bn->bm", jac, offset) + correction) - offset
+    v = null_vector(jac)
+    moving = np.abs(v) > PINNED
+    nonzero = np.where(moving, v, 1.0)
+    first = (lower_step - unconstrained) / nonzero
+    second = (upper_step - unconstrained) / nonzero
+    first, second = np.minimum(first, second), np.maximum(first, second)
+    weight = np.where(moving, v**2, 0.0)
+    points = np.concatenate(
+        [np.where(moving, first, 0.0), np.where(moving, second, 0.0), np.zeros((len(v), 1))],
+        axis=-1,
+    )
+    slopes = _slopes(points, first, second, weight)
+    high = np.max(np.where(slopes <= 0, points, -np.inf), axis=-1)
+    low = np.min(np.where(slopes >= 0, points, np.inf), axis=-1)
+    below, above = (_slopes(b[:, None], first, second, weight)[:, 0] for b in (high, low))
+    crossing = high - below * (low - high) / np.where(above > below, above - below, 1.0)
+    s = np.where(low <= high, np.clip(0.0, low, high), crossing)
+    step = unconstrained + s[:, None] * np.where(moving, v, 0.0)
     return np.clip(step, lower_step, upper_step)
 
 
@@ -235,8 +207,8 @@ class NumpyMultiref:
     step of eqs. (19)-(27): the two VITEs (19)-(22), eq. (28)'s inverse joint weights
     with W_x^-1 = length_unit^2 I [m^2], eq. (14) by a batched 3 x 3 solve, eq. (25)
     clipped to the joint box, eq. (24) x_dot = J theta_dot, eq. (27) kept inside the
-    box around theta_T (`MultiReferential.box_around`) by `box_constrained_step` (as
-    `box_constrained_target_update`). Build it with
+    box around theta_T (`MultiReferential.box_around`) by `line_step` (as
+    `box_constrained_target_update` for the arm's one redundant joint). Build it with
     `of(controller)`.
     """
 
@@ -312,7 +284,7 @@ class NumpyMultiref:
         x_t, jac_t = self.kinematics(theta_target)
         lower = np.minimum(self.target_lower, theta_target)  # `MultiReferential.box_around`
         upper = np.maximum(self.target_upper, theta_target)
-        step = box_constrained_step(
+        step = line_step(
             jac_t,
             theta_target - theta_next,
             tau * xd_target + x_target - x_t,
@@ -395,9 +367,10 @@ def round_off_bound(
 
     eq. (14)'s solve amplifying round-off by cond(J_m^#) <= 1 + max(W_theta^-1)
     sigma_1(J)^2 / length_unit^2 (eq. 32), eq. (27)'s damped Gram solve by cond(J_T)^2
-    (`right_inverse`), both taken as their largest over the steps. It holds where every
-    solve keeps full row rank: not where eq. (27)'s active set fixes n - m + 1 joints or
-    more (`right_inverse`)."""
+    (`right_inverse`), both taken as their largest over the steps. It holds where J_T
+    keeps full row rank and no box bound sets eq. (27)'s step (`line_step`), or one does
+    through a joint the null line moves at a rate |v_j| of order 1: s = (bound - u_j) /
+    v_j divides u's round-off by |v_j|."""
     cond_m, cond_t = np.zeros(len(state.theta)), np.zeros(len(state.theta))
     for _ in range(steps):
         jac = reference.kinematics(state.theta)[1]

@@ -10,7 +10,7 @@ from rich.table import Table
 
 import reachkit  # noqa: F401  (float64)
 
-from . import composition, dynamics, hierarchical, ilqg, lqr, multiref, primitives
+from . import composition, dynamics, hierarchical, ilqg, lqr, multiref, primitives, trig
 
 
 def _us(seconds: float) -> str:
@@ -262,6 +262,7 @@ def main(argv: list[str] | None = None) -> int:
     report_dynamics(dynamics.measure(quick=args.quick), console)
     report_primitives(primitives.measure(quick=args.quick), console)
     report_composition(composition.measure(quick=args.quick), console)
+    trig.report(trig.measure(quick=args.quick), console)
     report_multiref(multiref.measure(quick=args.quick), console)
     lqr.report(lqr.measure(quick=args.quick), console)
     ilqg.report(ilqg.measure(quick=args.quick), console)

@@ -12,6 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array, lax
 
+from .._trig import sin, sincos
 from .._validate import check_finite, check_positive, check_shape, is_concrete
 from .chain import Chain
 
@@ -134,33 +135,40 @@ ELBOW_SIGNS = (-1, 1)
 def _hoap2_solutions(
     l1: Array, l2: Array, position: Array, swivel: Array, elbow_signs: tuple[int, ...]
 ) -> Array:
-    """The joint vectors (2 k, 4) [rad] that put the hand at `position` with the elbow
-    at swivel angle `swivel`: the k elbow signs (static) times two shoulder branches."""
+    """The joint vectors (S, 2 k, 4) [rad] that put the hand at `position` with the elbow
+    at the swivel angles `swivel` (S,): the k elbow signs (static) times two shoulder
+    branches. The swivel angles are the inner (vectorized) axis of the computation:
+    under vmap over positions its elementwise kernels then run along S, not along the
+    2 k branches."""
     r = jnp.linalg.norm(position)
     axis = position / jnp.maximum(r, jnp.finfo(float).tiny)
     a, b = swivel_basis(axis)
     along = (l1**2 - l2**2 + r**2) / (2 * r)
     radius = jnp.sqrt(jnp.maximum(l1**2 - along**2, 0.0))
-    direction = (along * axis + radius * (jnp.cos(swivel) * a + jnp.sin(swivel) * b)) / l1
-    dy = jnp.clip(direction[1], -1.0, 1.0)
+    sin_swivel, cos_swivel = sincos(swivel)
+    directions = (along * axis + radius * (cos_swivel[:, None] * a + sin_swivel[:, None] * b)) / l1
     elbow = jnp.arccos(jnp.clip((r**2 - l1**2 - l2**2) / (2 * l1 * l2), -1.0, 1.0))
 
-    def solution(q2_cos_sign, q4):
+    def solution(direction, q2_cos_sign, q4):
+        dy = jnp.clip(direction[1], -1.0, 1.0)
         cos2 = q2_cos_sign * jnp.sqrt(1.0 - dy**2)
         q2 = jnp.arctan2(dy, cos2)
         q1 = jnp.arctan2(-direction[2] * cos2, direction[0] * cos2)
         # The hand in the upper arm's frame, (R_y(q1) R_z(q2))^T position, written out
         # (its y and z components): batched 3 x 3 products are slow under vmap.
-        c1, s1, c2, s2 = jnp.cos(q1), jnp.sin(q1), jnp.cos(q2), jnp.sin(q2)
+        (s1, c1), (s2, c2) = sincos(q1), sincos(q2)
         local_y = c2 * position[1] - s2 * (c1 * position[0] - s1 * position[2])
         local_z = s1 * position[0] + c1 * position[2]
-        vz = -l2 * jnp.sin(q4)
+        vz = -l2 * sin(q4)
         q3 = jnp.arctan2(-local_y * vz, local_z * vz)
         return jnp.stack([q1, q2, q3, q4])
 
     signs = jnp.array([1.0, -1.0] * len(elbow_signs))
     elbows = jnp.repeat(jnp.array(elbow_signs, dtype=float), 2) * elbow
-    return jax.vmap(solution)(signs, elbows)
+    branches = jax.vmap(lambda sign, q4: jax.vmap(lambda d: solution(d, sign, q4))(directions))(
+        signs, elbows
+    )
+    return jnp.swapaxes(branches, 0, 1)
 
 
 def hoap2_inverse_kinematics(
@@ -203,7 +211,7 @@ def hoap2_inverse_kinematics(
     check_finite("swivel", swivel)
     if not (elbow_signs and set(elbow_signs) <= set(ELBOW_SIGNS)):
         raise ValueError(f"elbow_signs must be a non-empty subset of {ELBOW_SIGNS}")
-    solutions = jax.vmap(lambda phi: _hoap2_solutions(l1, l2, position, phi, elbow_signs))(swivel)
+    solutions = _hoap2_solutions(l1, l2, position, swivel, elbow_signs)
     r = jnp.linalg.norm(position)
     reachable = (r > jnp.abs(l1 - l2)) & (r < l1 + l2)
     return solutions, reachable & within_limits(chain, solutions)

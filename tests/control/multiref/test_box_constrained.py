@@ -1,5 +1,6 @@
 """theta_T kept on the target manifold inside the joint box (Hersch-Billard 3.4, eq. 27):
-`box_constrained_step` against an exact solve of its QP by enumerating active sets;
+`box_constrained_step` (the active set for n - m >= 2, the null line for n = m + 1)
+against an exact solve of its QP by enumerating active sets;
 `box_constrained_target_update` on the HOAP-2 arm against eq. (27) and clipping;
 `project_to_manifold`'s quadratic convergence; `MultiReferential.project`,
 `resample` and `retarget`.
@@ -23,9 +24,13 @@ import pytest
 from reachkit.control.multiref import analytic_manifold
 from reachkit.control.multiref.controller import MultiReferential
 from reachkit.control.multiref.target_manifold import (
+    PINNED,
+    active_set_step,
     box_constrained_step,
     box_constrained_target_update,
     feasible_step,
+    line_step,
+    null_line,
     project_to_manifold,
     update_target_configuration,
 )
@@ -41,6 +46,9 @@ TAU = 1.0
 
 # One jitted function per use, shared by the tests (one compile each).
 STEP = jax.jit(jax.vmap(box_constrained_step))
+LINE = jax.jit(jax.vmap(line_step))
+NULL_LINE = jax.jit(jax.vmap(null_line))
+ACTIVE = jax.jit(jax.vmap(active_set_step))
 FEASIBLE = jax.jit(jax.vmap(feasible_step))
 FK = jax.jit(jax.vmap(lambda q: ARM.fk(q)))
 JACOBIAN = jax.jit(jax.vmap(ARM.output_jacobian))
@@ -217,6 +225,97 @@ def test_feasible_step_is_in_the_box_on_the_constraint():
     for i in np.flatnonzero(inside):
         bound = normal_equation_bound(jacobian[i], np.linalg.norm(minimum_norm[i]))
         assert np.linalg.norm(start[i] - minimum_norm[i]) <= bound
+
+
+# ------------------------------------------------------------ the null line (n = m + 1)
+
+#: Random QPs with one redundant joint, m = 1, 2, 3 (hoap2_arm's hand is m = 3).
+LINE_QPS = {m: random_qps(10 + m, 300, m=m, n=m + 1) for m in (1, 2, 3)}
+
+
+def violation(u, v, s, lower, upper):
+    """sum_j dist(u_j + s v_j, [lower_j, upper_j])^2 at each s (k,) of one case."""
+    d = u + np.multiply.outer(s, v)
+    return np.sum(np.maximum(d - upper, 0) ** 2 + np.maximum(lower - d, 0) ** 2, axis=-1)
+
+
+@pytest.mark.parametrize("m", sorted(LINE_QPS))
+def test_line_step_is_the_qp_minimizer_wherever_the_qp_is_feasible(m):
+    """The exact minimizer of every feasible case (about 80%, with and without active
+    bounds). Tolerance: u carries the right-inverse round-off, and where a bound sets s
+    = (bound - u_j) / v_j that round-off is divided by |v_j| (the moving joints have
+    |v_j| > PINNED; the smallest of them is used)."""
+    qps = LINE_QPS[m]
+    d = np.asarray(LINE(*qps))
+    u, v, _ = (np.asarray(a) for a in NULL_LINE(*qps))
+    feasible = active = 0
+    for i in range(len(d)):
+        case = tuple(a[i] for a in qps)
+        exact = exact_qp(*case)
+        if exact is None:
+            continue
+        feasible += 1
+        active += exact[1].any()
+        rate = np.abs(v[i][np.abs(v[i]) > 0]).min()
+        bound = normal_equation_bound(case[0], scale(case[1], exact[0])) / rate
+        assert np.linalg.norm(d[i] - exact[0]) <= bound, (i, np.linalg.norm(d[i] - exact[0]))
+    assert feasible >= len(d) * 3 // 4 and active >= len(d) // 4
+
+
+@pytest.mark.parametrize("m", sorted(LINE_QPS))
+def test_line_step_minimizes_the_box_violation_where_the_line_misses_the_box(m):
+    """Where no d meets both J d = correction and the box, s minimizes the convex
+    violation f(s) (`line_step`): no s of a fine grid around it, nor s +- 1e-6, does
+    better beyond f's rounding (its terms are squares of differences of size |s| |v|,
+    so 8 eps (1 + |s|)^2 relative to the largest of them); the result is in the box."""
+    qps = LINE_QPS[m]
+    d = np.asarray(LINE(*qps))
+    u, v, s = (np.asarray(a) for a in NULL_LINE(*qps))
+    missed = 0
+    for i in range(len(d)):
+        case = tuple(a[i] for a in qps)
+        lower, upper = case[3], case[4]
+        assert np.all((d[i] >= lower) & (d[i] <= upper))
+        if exact_qp(*case) is not None:
+            continue
+        missed += 1
+        others = np.concatenate([s[i] + np.linspace(-3, 3, 601), s[i] + np.array([-1e-6, 1e-6])])
+        best = violation(u[i], v[i], np.array([s[i]]), lower, upper)[0]
+        slack = 8 * EPS * (1 + abs(s[i])) ** 2 * (1 + best)
+        assert np.all(violation(u[i], v[i], others, lower, upper) >= best - slack)
+    assert missed >= len(d) // 20
+
+
+def test_box_constrained_step_takes_the_line_for_one_redundant_joint_only():
+    """n = m + 1: the null line (bit for bit); n - m = 2: the active set."""
+    line_case = LINE_QPS[3]
+    assert np.array_equal(np.asarray(STEP(*line_case)), np.asarray(LINE(*line_case)))
+    assert np.array_equal(np.asarray(STEP(*QPS)), np.asarray(ACTIVE(*QPS)))
+
+
+def test_line_step_ignores_a_bound_crossed_by_round_off_on_a_joint_the_line_does_not_move():
+    """The HOAP-2 elbow: |K| depends on q4 alone, so the null line never moves it (v_4 =
+    0 up to round-off). With u_4 a few eps beyond its bound, the exact QP (a feasible
+    neighbour) is u itself with q4 clipped; taking the bound literally would ask for
+    steps of size (round-off) / v_4. The result equals the active set's there."""
+    rng = np.random.default_rng(5)
+    theta = inside(rng, (ROWS,), 0.3, 0.7)
+    jacobian = np.asarray(JACOBIAN(theta))
+    offset = 0.1 * rng.standard_normal((ROWS, N))
+    correction = np.zeros((ROWS, 3))
+    u, v, _ = (
+        np.asarray(a)
+        for a in NULL_LINE(jacobian, offset, correction, -np.ones((ROWS, N)), np.ones((ROWS, N)))
+    )
+    assert np.all(v[:, 3] == 0) and np.all(np.abs(v[:, :3]).max(-1) > 0.1)
+    lower, upper = -np.ones((ROWS, N)), np.ones((ROWS, N))
+    lower[:, 3] = u[:, 3] + 4 * EPS * np.maximum(np.abs(u[:, 3]), 1e-3)
+    d = np.asarray(LINE(jacobian, offset, correction, lower, upper))
+    expected = np.clip(u, lower, upper)
+    assert np.all(np.abs(d - expected).max(-1) <= 16 * EPS)
+    active = np.asarray(ACTIVE(jacobian, offset, correction, lower, upper))
+    assert np.all(np.abs(d - active).max(-1) <= 1e-12)
+    assert PINNED == np.sqrt(EPS)
 
 
 # ------------------------------------------------------------ eq. (27) in the box

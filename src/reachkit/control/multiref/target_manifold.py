@@ -29,7 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array, lax
 
-from ..._linalg import right_inverse_apply
+from ..._linalg import NULL_VECTOR_MAX, null_vector, right_inverse_apply
 from ..._validate import check_finite, check_positive, check_shape
 from ...plants.chain import Chain
 from ...plants.inverse_kinematics import (
@@ -264,7 +264,7 @@ def _wrong_signs(jacobian, offset, step, dual, fixed, at_upper):
 
 
 def feasible_step(jacobian, correction, lower_step, upper_step, passes=None):
-    """A start for `box_constrained_step`: a d (n,) with J d = correction inside the box
+    """A start for `active_set_step`: a d (n,) with J d = correction inside the box
     [lower_step, upper_step], and whether one was found.
 
     The minimum-norm solution J^+ correction, and where it leaves the box, the same
@@ -307,26 +307,99 @@ def feasible_step(jacobian, correction, lower_step, upper_step, passes=None):
     return step, jnp.all((step >= lower_step) & (step <= upper_step))
 
 
-def box_constrained_step(jacobian, offset, correction, lower_step, upper_step, passes=None):
+def box_constrained_step(jacobian, offset, correction, lower_step, upper_step):
     """The step d (n,) minimizing |offset + d|^2 u.c. J d = correction and
     lower_step <= d <= upper_step: the box-constrained eq. (15)-(16).
 
     Without the box the minimizer is J^+ (J offset + correction) - offset (eq. 18's
-    derivation). With it, a primal active-set method (Nocedal & Wright 2006, Algorithm
-    16.3) from the feasible start of `feasible_step`: each pass solves the face of the
-    fixed joints (`_face_solve`) and moves from d toward its minimizer until the first
-    free joint meets its bound (the ratio test), which is then fixed there (while more
-    than m joints are free); at the face's minimizer it releases the fixed joint whose
-    multiplier has the wrong sign by most, or stops. Every iterate satisfies J d =
-    correction and the box, so where the start is feasible the result is the exact
-    minimizer (tested against an enumeration of the QP's faces, any number of active
-    bounds). Where no feasible start was found, the passes run in the box widened to
-    hold the start and the result is clipped to the box (off eq. 16: the drift guard of
-    `MultiReferential.retarget` then puts theta_T back on the manifold). `passes`
-    (default 3 n) bounds the passes of the `lax.while_loop`, which stops when every
-    row has stopped (under vmap a batch runs as many as its slowest row; most steps of
-    a reach need one). jacobian (m, n), offset (n,), correction (m,), bounds (n,).
-    Pure JAX.
+    derivation). With it: `line_step` where the null space of J is a line (n = m + 1,
+    one redundant joint, as the HOAP-2 arm's hand position), in closed form;
+    `active_set_step` otherwise. jacobian (m, n), offset (n,), correction (m,), bounds
+    (n,). Pure JAX (the method is chosen by the static shape)."""
+    m, n = jacobian.shape
+    if n == m + 1 and m <= NULL_VECTOR_MAX:
+        return line_step(jacobian, offset, correction, lower_step, upper_step)
+    return active_set_step(jacobian, offset, correction, lower_step, upper_step)
+
+
+#: |v_j| [1 per unit step along the null line] up to which `line_step` treats joint j
+#: as one the line does not move: sqrt(eps). Dropping v_j changes J d by at most
+#: sqrt(eps) |s| |J e_j|, far below the drift tolerances (1e-6 m), while a bound of such
+#: a joint that u crosses by round-off would otherwise ask for steps of size
+#: (round-off) / v_j (the HOAP-2 elbow: |K| depends on it alone, so v_elbow = 0 exactly).
+PINNED = float(np.sqrt(np.finfo(float).eps))
+
+
+def line_step(jacobian, offset, correction, lower_step, upper_step):
+    """`box_constrained_step` for J (m, m + 1): its feasible set without the box is the
+    line d(s) = u + s v, u = J^+ (J offset + correction) - offset the unconstrained
+    minimizer and v the unit null vector of J (`reachkit._linalg.null_vector`). offset
+    + u = J^+ (...) lies in the row space of J, orthogonal to v, so |offset + d(s)|^2 =
+    |offset + u|^2 + s^2: the minimizer over the box is the s closest to 0 of the
+    interval [s_low, s_high] that keeps every joint inside, the exact minimizer of the
+    QP (one solve, no passes).
+
+    In general s minimizes the box violation f(s) = sum_j dist(u_j + s v_j, [lower_j,
+    upper_j])^2 over the joints the line moves (|v_j| > PINNED), the minimizer closest
+    to 0: f = 0 on [s_low, s_high] where the line meets the box; where it misses it (no
+    d satisfies both J d = correction and the box) the convex, piecewise quadratic f
+    has one minimizer, found exactly from f' (linear between its breakpoints), and d is
+    clipped to the box (off eq. 16, as `active_set_step` without a feasible start: the
+    drift guard of `MultiReferential.retarget` puts theta_T back on the manifold). The
+    joints the line does not move are held to the box by the final clip. Where J's
+    cofactors vanish (v = 0), d = u clipped. Arguments as `box_constrained_step`.
+    Pure JAX."""
+    unconstrained, direction, s = null_line(jacobian, offset, correction, lower_step, upper_step)
+    return jnp.clip(unconstrained + s * direction, lower_step, upper_step)
+
+
+def null_line(jacobian, offset, correction, lower_step, upper_step):
+    """`line_step` before its final clip: (u (n,), the null direction v with the pinned
+    joints' entries set to 0 (n,), s ()). Arguments as `box_constrained_step`."""
+    unconstrained = right_inverse_apply(jacobian, jacobian @ offset + correction) - offset
+    v = null_vector(jacobian)
+    moving = jnp.abs(v) > PINNED
+    nonzero = jnp.where(moving, v, 1.0)
+    # Joint j is inside for s in [first_j, second_j] (the whole line where it is pinned).
+    first = (lower_step - unconstrained) / nonzero
+    second = (upper_step - unconstrained) / nonzero
+    first, second = jnp.minimum(first, second), jnp.maximum(first, second)
+    weight = jnp.where(moving, v**2, 0.0)
+    points = jnp.concatenate([jnp.where(moving, first, 0.0), jnp.where(moving, second, 0.0)])
+    points = jnp.append(points, 0.0)
+
+    def slope(s):  # f'(s) / 2
+        above = jnp.where(moving, jnp.maximum(s - second, 0.0), 0.0)
+        below = jnp.where(moving, jnp.maximum(first - s, 0.0), 0.0)
+        return jnp.sum(weight * (above - below))
+
+    slopes = jax.vmap(slope)(points)
+    # f' is nondecreasing: its zeros are [low, high] (low <= high), or it crosses 0
+    # between the adjacent breakpoints high < low, where it is linear.
+    high = jnp.max(jnp.where(slopes <= 0, points, -jnp.inf))
+    low = jnp.min(jnp.where(slopes >= 0, points, jnp.inf))
+    below, above = slope(high), slope(low)
+    crossing = high - below * (low - high) / jnp.where(above > below, above - below, 1.0)
+    s = jnp.where(low <= high, jnp.clip(0.0, low, high), crossing)
+    return unconstrained, jnp.where(moving, v, 0.0), s
+
+
+def active_set_step(jacobian, offset, correction, lower_step, upper_step, passes=None):
+    """`box_constrained_step` for any J (m, n) of rank m < n: a primal active-set method
+    (Nocedal & Wright 2006, Algorithm 16.3) from the feasible start of `feasible_step`:
+    each pass solves the face of the fixed joints (`_face_solve`) and moves from d
+    toward its minimizer until the first free joint meets its bound (the ratio test),
+    which is then fixed there (while more than m joints are free); at the face's
+    minimizer it releases the fixed joint whose multiplier has the wrong sign by most,
+    or stops. Every iterate satisfies J d = correction and the box, so where the start
+    is feasible the result is the exact minimizer (tested against an enumeration of the
+    QP's faces, any number of active bounds). Where no feasible start was found, the
+    passes run in the box widened to hold the start and the result is clipped to the box
+    (off eq. 16: the drift guard of `MultiReferential.retarget` then puts theta_T back
+    on the manifold). `passes` (default 3 n) bounds the passes of the `lax.while_loop`,
+    which stops when every row has stopped (under vmap a batch runs as many as its
+    slowest row; most steps of a reach need one). jacobian (m, n), offset (n,),
+    correction (m,), bounds (n,). Pure JAX.
     """
     m, n = jacobian.shape
     passes = 3 * n if passes is None else passes

@@ -25,6 +25,7 @@ import numpy as np
 from jax import Array
 from jax.typing import ArrayLike
 
+from ..._trig import cos
 from ..._validate import check_finite, check_shape, is_concrete
 from ...plants.chain import Chain
 from .coherence import jm_sharp
@@ -39,7 +40,7 @@ def joint_limit_modulation(q: ArrayLike, lower: ArrayLike, upper: ArrayLike) -> 
     """
     q, lower, upper = _check_box(q, lower, upper)
     s = (q - lower) / (upper - lower)
-    return (1.0 - jnp.cos(2.0 * jnp.pi * s)) / 2.0
+    return (1.0 - cos(2.0 * jnp.pi * s)) / 2.0
 
 
 def inverse_joint_weights(

@@ -1,0 +1,71 @@
+"""reachkit._trig.sincos against NumPy in extended precision (np.longdouble: 64-bit
+mantissas on x86, so its sin and cos rounded to float64 are the correctly rounded
+values up to a 2^-11 ulp), under jit and vmap, with its derivatives."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from reachkit._trig import REDUCTION_MAX, cos, sin, sincos
+
+#: fdlibm's kernels and reduction: within 2 ulp of the correctly rounded value (the
+#: module docstring), plus the reference's 2^-11 ulp.
+ULP = 2.0 + 2.0**-11
+
+SINCOS = jax.jit(sincos)
+
+pytestmark = pytest.mark.skipif(
+    np.finfo(np.longdouble).nmant < 63, reason="needs an extended-precision longdouble"
+)
+
+
+def ulps(values, x, function) -> np.ndarray:
+    exact = function(np.asarray(x, np.longdouble))
+    spacing = np.spacing(np.abs(exact.astype(np.float64)))
+    return np.abs((np.asarray(values, np.longdouble) - exact) / spacing).astype(np.float64)
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.sampled_from([1.0, 4.0, 100.0, REDUCTION_MAX]))
+def test_sincos_is_within_two_ulp(seed, limit):
+    """Uniform angles in [-limit, limit], every quadrant and the reduction's range."""
+    x = np.random.default_rng(seed).uniform(-limit, limit, 4096)
+    s, c = (np.asarray(a) for a in SINCOS(x))
+    assert ulps(s, x, np.sin).max() <= ULP
+    assert ulps(c, x, np.cos).max() <= ULP
+
+
+def test_sincos_near_the_quadrant_boundaries_and_at_zero():
+    """Within a few ulp of k pi / 4 (where the reduction switches polynomial and sign)
+    and at +-0 (sin(+-0) = +-0 and cos(0) = 1 exactly)."""
+    centres = np.arange(-16, 17) * np.pi / 4
+    x = (centres[:, None] + np.arange(-8, 9) * np.spacing(np.abs(centres) + 1)[:, None]).ravel()
+    s, c = (np.asarray(a) for a in SINCOS(x))
+    assert ulps(s, x, np.sin).max() <= ULP
+    assert ulps(c, x, np.cos).max() <= ULP
+    zero = np.asarray(SINCOS(np.array([0.0, -0.0])))
+    assert np.array_equal(zero[0], [0.0, -0.0]) and np.signbit(zero[0][1])
+    assert np.array_equal(zero[1], [1.0, 1.0])
+
+
+def test_sincos_is_the_same_under_vmap_and_has_exact_derivatives():
+    """vmap and plain calls agree bit for bit; jvp gives (cos dx, -sin dx) from the same
+    values, and grad of sin^2 + cos^2 is 0 to round-off."""
+    x = np.random.default_rng(1).uniform(-10, 10, 64)
+    s, c = SINCOS(x)
+    vs, vc = jax.jit(jax.vmap(sincos))(x)
+    assert np.array_equal(np.asarray(s), np.asarray(vs)) and np.array_equal(
+        np.asarray(c), np.asarray(vc)
+    )
+    _, (ds, dc) = jax.jvp(sincos, (jnp.asarray(x),), (jnp.full(64, 2.0),))
+    assert np.array_equal(np.asarray(ds), 2.0 * np.asarray(c))
+    assert np.array_equal(np.asarray(dc), -2.0 * np.asarray(s))
+    grad = jax.vmap(jax.grad(lambda t: sin(t) ** 2 + cos(t) ** 2))(jnp.asarray(x))
+    assert np.abs(np.asarray(grad)).max() <= 4 * np.finfo(float).eps
+    second = jax.vmap(jax.grad(jax.grad(sin)))(jnp.asarray(x))
+    assert np.array_equal(np.asarray(second), -np.asarray(s))
