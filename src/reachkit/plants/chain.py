@@ -32,7 +32,6 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array, lax
 
-from .._trig import sincos
 from .._validate import (
     check_finite,
     check_limits,
@@ -65,8 +64,7 @@ def skew(v: Array) -> Array:
 def axis_rotation(axis: Array, angle: Array) -> Array:
     """Rotation by `angle` about the unit `axis` (Rodrigues' formula)."""
     k = skew(axis)
-    sin, cos = sincos(angle)
-    return jnp.eye(3) + sin * k + (1.0 - cos) * (k @ k)
+    return jnp.eye(3) + jnp.sin(angle) * k + (1.0 - jnp.cos(angle)) * (k @ k)
 
 
 def _cross_motion(v: Array, m: Array) -> Array:
