@@ -13,11 +13,11 @@ NumPy); beyond it the reduction loses bits, so it is meant for angles
 lie along a long inner axis (a batch of joint angles under vmap); along an axis of
 a few entries its polynomial runs unvectorized. Its users are the HOAP-2 arm's
 target-manifold sampling (hundreds of swivel angles per target) and eq. (28)'s
-modulation. `Chain`'s kinematics keep XLA's sin and cos: there the polynomial,
-inlined at every joint of every compiled model and again by autodiff, made
-compilation markedly slower across the test suite for a gain within the noise of the
-sweep. The same approach for atan2 (fdlibm s_atan.c) measured slower than XLA's
-inside the manifold sampling, so atan2 and arccos stay XLA's.
+modulation. `Chain`'s kinematics keep XLA's sin and cos: there the polynomial
+would be inlined at every joint of every compiled model (and again by autodiff),
+for a gain in the sweep's block within its noise. The same approach for atan2
+(fdlibm s_atan.c) measured slower than XLA's inside the manifold sampling, so atan2
+and arccos stay XLA's.
 """
 
 from __future__ import annotations
