@@ -275,34 +275,63 @@ def test_right_inverse_is_finite_and_damped_where_j_loses_rank(seed):
     assert np.linalg.norm(x) <= 2 * np.linalg.norm(rhs) / (2 * np.sqrt(delta))
 
 
-@settings(max_examples=20, deadline=None)
-@given(seeds, st.integers(1, UNROLL_MAX), st.data())
-def test_semidefinite_solve_solves_consistent_rank_deficient_systems(seed, k, data):
-    """A = X X^T of rank r <= k (X (k, r) of full column rank) and b = A z in its range:
-    the result solves A y = b to the round-off of a Cholesky solve of the rank-r part
-    (c k eps cond_r(A) |A| |y|), and X^T y equals X^T of NumPy's least-squares solution
-    (unique for consistent b). Exactly zero rows (rank-deficient by construction with a
-    zero row of X) are dropped exactly."""
-    rank = data.draw(st.integers(0, k))
-    rng = np.random.default_rng(seed)
-    X = rng.standard_normal((3, k, rank))
-    X[:, rng.integers(k)] = 0.0  # an identically satisfied row
+def rank_deficient_systems(rng, batch, k, ranks):
+    """A = X X^T (batch, k, k) of rank r (X (k, r) of full column rank, r drawn from
+    `ranks`, one row of X zero: an identically satisfied row), b = A z in its range,
+    and z."""
+    X = rng.standard_normal((batch, k, k))
+    X = X * (np.arange(k) < rng.choice(ranks, batch)[:, None])[:, None, :]
+    X[np.arange(batch), rng.integers(k, size=batch)] = 0.0
     A = X @ np.swapaxes(X, -1, -2)
-    b = A @ rng.standard_normal((3, k, 1))
-    y = np.asarray(semidefinite(A, b[..., 0]))
-    for Ai, Xi, bi, yi in zip(A, X, b[..., 0], y, strict=True):
+    z = rng.standard_normal((batch, k))
+    return X, A, (A @ z[..., None])[..., 0], z
+
+
+def semidefinite_residual_bound(A, y, z):
+    """|A y - b|_inf for the pivoted Cholesky solve (Higham, Accuracy and Stability,
+    theorem 10.3 with |L||L^T| <= k max_i A_ii under diagonal pivoting): (3k + 1) k^2
+    eps max_i A_ii |y|_inf from the factorization and substitutions, k^2 eps max_i A_ii
+    |y|_inf from the dropped Schur complement (entries <= k eps max_i A_ii), and
+    k eps |A| |z|_inf from rounding b = A z off the range of A."""
+    k = A.shape[-1]
+    scale = np.max(np.diagonal(A, axis1=-2, axis2=-1), axis=-1)
+    y_size = np.abs(y).max(axis=-1)
+    z_size = np.abs(z).max(axis=-1)
+    return (3 * k + 2) * k**2 * EPS * scale * np.maximum(y_size, z_size) + k * EPS * scale * z_size
+
+
+@settings(max_examples=20, deadline=None)
+@given(seeds, st.integers(1, UNROLL_MAX))
+def test_semidefinite_solve_solves_consistent_rank_deficient_systems(seed, k):
+    """A = X X^T of rank r <= k and b = A z in its range: the result solves A y = b to
+    the backward error of pivoted Cholesky (`semidefinite_residual_bound`, independent
+    of cond(A)), and X^T y equals X^T of NumPy's least-squares solution (unique for
+    consistent b). Exactly zero rows are dropped exactly."""
+    rng = np.random.default_rng(seed)
+    X, A, b, z = rank_deficient_systems(rng, 8, k, np.arange(k + 1))
+    y = np.asarray(semidefinite(A, b))
+    bound = semidefinite_residual_bound(A, y, z)
+    for Ai, Xi, bi, yi, bound_i in zip(A, X, b, y, bound, strict=True):
+        np.testing.assert_allclose(Ai @ yi, bi, rtol=0, atol=bound_i)
+        assert np.all(yi[np.all(Ai == 0, axis=1)] == 0)
+        # |X^T e|^2 = e^T A e <= |e| |A e| for e = y - reference, |A e| <= 2 k bound
         reference = np.linalg.lstsq(Ai, bi, rcond=None)[0]
-        singular = np.linalg.svd(Ai, compute_uv=False)
-        positive = singular[singular > k * EPS * max(singular.max(), 1e-300)]
-        cond = positive.max() / positive.min() if positive.size else 1.0
-        size = max(np.abs(yi).max(), np.abs(reference).max(), 1.0)  # y need not be minimal
-        bound = 64 * k * EPS * cond * max(np.abs(Ai).max(), 1e-300) * size
-        np.testing.assert_allclose(Ai @ yi, bi, rtol=0, atol=bound)
-        # |X^T e|^2 = e^T A e <= |e| |A e| for e = y - reference, and |A e| <= 2 k bound
         gap = np.linalg.norm(yi - reference)
         np.testing.assert_allclose(
-            Xi.T @ yi, Xi.T @ reference, rtol=0, atol=np.sqrt(gap * 2 * k * bound) + bound
+            Xi.T @ yi, Xi.T @ reference, rtol=0, atol=np.sqrt(gap * 2 * k * bound_i) + bound_i
         )
+
+
+def test_semidefinite_solve_is_stable_where_a_zero_pivot_rounds_above_the_tolerance():
+    """Ranks k - 2 and k - 1 of k = UNROLL_MAX, many systems at once: without pivoting
+    a pivot that is zero in exact arithmetic comes out a few eps above the drop
+    tolerance in some of them, and its tiny square root spoils the solve by orders of
+    magnitude beyond the bound; with diagonal pivoting every residual is within it."""
+    k = UNROLL_MAX
+    _, A, b, z = rank_deficient_systems(np.random.default_rng(0), 4096, k, [k - 2, k - 1])
+    y = np.asarray(semidefinite(A, b))
+    residual = np.abs(np.einsum("bij,bj->bi", A, y) - b).max(axis=-1)
+    assert np.all(residual <= semidefinite_residual_bound(A, y, z))
 
 
 @settings(max_examples=20, deadline=None)

@@ -194,48 +194,67 @@ def spd_solve(matrix, rhs):
 
 def semidefinite_solve(matrix, rhs):
     """A solution y of A y = b for a symmetric positive semidefinite A (..., k, k) and b
-    (..., k) in its range: Cholesky with the pivots at round-off level dropped.
+    (..., k) in its range: Cholesky with diagonal pivoting, stopped at the round-off
+    level (Higham, Accuracy and Stability of Numerical Algorithms, 2nd ed., section
+    10.3, algorithm 10.11).
 
-    The factorization is unrolled as `cholesky_lower`'s, but a pivot at or below
-    k eps max_i A_ii (the size of the rounding errors of A's own entries, |E| <= c k
-    eps |A|, and |A|_2 <= k max_i A_ii) counts as zero: its column of L and its
-    entry of y are set to zero, and the rest is solved exactly. For b in the range of
-    A every solution of A y = b gives the same A-weighted quantities (X^T y in
-    `least_cost_control`), so which one is returned does not matter there. Rows of A
-    that vanish exactly (the identically satisfied rows of y = [p; p'] in Todorov-Li-
-    Pan's eq. 7) are dropped exactly.
+    At step j the pivot is the largest remaining diagonal entry of the Schur complement
+    S, selected by a one-hot mask (no gather or scatter under vmap); the column of L is
+    S e_p / sqrt(S_pp), and S loses its outer product. Pivoting is what makes the
+    semidefinite case stable: every |L_ij| <= L_jj (PSD: |S_ij| <= sqrt(S_ii S_jj) <=
+    S_pp), so the computed factor is the exact one of some A + E with |E| <= c k eps
+    max_i A_ii. Without it a pivot that is zero in exact arithmetic but a few eps of
+    round-off above the tolerance is kept and its tiny square root amplifies the
+    rounding of its column (a residual near 1e-4 |b| for rank 4 of k = 6). Once the
+    largest remaining pivot is at or below k eps max_i A_ii (the size of the rounding
+    errors of A's own entries, |A|_2 <= k max_i A_ii), every later one is too: their
+    columns of L and entries of y are zero, and the rest is solved exactly. For b in
+    the range of A every solution of A y = b gives the same A-weighted quantities
+    (X^T y in `least_cost_control`), so which one is returned does not matter there.
+    Rows of A that vanish exactly (the identically satisfied rows of y = [p; p'] in
+    Todorov-Li-Pan's eq. 7) keep a zero pivot and are dropped exactly.
 
     Why not `jnp.linalg.lstsq`: its SVD is one LAPACK call per matrix, and jaxlib
     0.10's batched CPU kernels split a batch over the XLA thread pool and wait for it
     from a pool thread, which can deadlock a 2-core machine when two are scheduled at
     once (seen with iLQG on a low level, gdb: `ParallelBatchMap` / `BlockingCounter`).
-    Pure JAX, differentiable away from the rank changes; for k > `UNROLL_MAX` it falls
-    back to `lstsq`."""
+    Pure JAX, differentiable away from the rank and pivot-order changes; for
+    k > `UNROLL_MAX` it falls back to `lstsq`."""
     k = matrix.shape[-1]
     if k > UNROLL_MAX:
         return jnp.linalg.lstsq(matrix, rhs)[0]
-    a = [[matrix[..., i, j] for j in range(k)] for i in range(k)]
-    scale = jnp.max(jnp.stack([a[i][i] for i in range(k)]), axis=0)
-    tolerance = k * np.finfo(float).eps * scale
-    factor = [[None] * k for _ in range(k)]
-    inverse = [None] * k  # 1 / L_jj, or 0 for a dropped pivot
-    for j in range(k):
-        pivot = a[j][j] - sum(factor[j][p] ** 2 for p in range(j))
+    eps = np.finfo(float).eps
+    index = jnp.arange(k)
+    schur = matrix
+    tolerance = k * eps * jnp.max(jnp.diagonal(matrix, axis1=-2, axis2=-1), axis=-1)
+    unused = jnp.ones(matrix.shape[:-1], bool)
+    steps = []  # (one-hot pivot, column of L, 1 / L_pp or 0 for a dropped pivot)
+    for _ in range(k):
+        diagonal = jnp.where(unused, jnp.diagonal(schur, axis1=-2, axis2=-1), -jnp.inf)
+        chosen = index == jnp.argmax(diagonal, axis=-1)[..., None]
+        column = jnp.sum(jnp.where(chosen[..., None, :], schur, 0.0), axis=-1)
+        pivot = jnp.sum(jnp.where(chosen, column, 0.0), axis=-1)
         kept = pivot > tolerance
         root = jnp.sqrt(jnp.where(kept, pivot, 1.0))
-        inverse[j] = jnp.where(kept, 1.0 / root, 0.0)
-        factor[j][j] = jnp.where(kept, root, 0.0)
-        for i in range(j + 1, k):
-            dot = sum(factor[i][p] * factor[j][p] for p in range(j))
-            factor[i][j] = (a[i][j] - dot) * inverse[j]
-    rows = [rhs[..., i] for i in range(k)]
+        inverse = jnp.where(kept, 1.0 / root, 0.0)
+        unused = unused & ~chosen
+        factor = jnp.where(
+            chosen,
+            jnp.where(kept, root, 0.0)[..., None],
+            jnp.where(unused, column, 0.0) * inverse[..., None],
+        )
+        schur = schur - factor[..., :, None] * factor[..., None, :]
+        steps.append((chosen, factor, inverse))
+    residual = rhs
     z = []
-    for i in range(k):
-        z.append((rows[i] - sum(factor[i][p] * z[p] for p in range(i))) * inverse[i])
-    y = [None] * k
-    for i in reversed(range(k)):
-        y[i] = (z[i] - sum(factor[p][i] * y[p] for p in range(i + 1, k))) * inverse[i]
-    return jnp.stack(y, axis=-1)
+    for chosen, factor, inverse in steps:  # L z = P b, right-looking
+        z.append(jnp.sum(jnp.where(chosen, residual, 0.0), axis=-1) * inverse)
+        residual = residual - factor * z[-1][..., None]
+    y = jnp.zeros_like(residual)
+    for (chosen, factor, inverse), z_j in zip(reversed(steps), reversed(z), strict=True):
+        value = (z_j - jnp.sum(factor * y, axis=-1)) * inverse
+        y = jnp.where(chosen, value[..., None], y)
+    return y
 
 
 def lu_solve(matrix, rhs):
