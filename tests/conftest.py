@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import functools
+import os
+import shutil
+import tempfile
 from typing import TYPE_CHECKING
 
 import equinox as eqx
@@ -14,6 +17,36 @@ import reachkit  # noqa: F401  (enables float64 in JAX)
 
 if TYPE_CHECKING:
     from reachkit.plants.chain import Chain
+
+
+#: The environment variable that hands the run's compilation cache to the xdist workers.
+CACHE_VARIABLE = "REACHKIT_TEST_COMPILATION_CACHE"
+
+
+def pytest_configure(config):
+    """One persistent JAX compilation cache for the whole run, in a fresh temporary
+    folder that the controller creates (the xdist workers, started after this hook,
+    inherit its path) and removes at the end. `_release_compiled_code` drops the
+    executables after each module; with the cache, a program that another module or
+    the other worker has compiled (the same HLO: an experiment's controller in its unit
+    tests and in its quick run) is loaded instead of compiled again. Every run starts
+    empty, so a clean clone and a second local run take the same time."""
+    if CACHE_VARIABLE not in os.environ:
+        os.environ[CACHE_VARIABLE] = tempfile.mkdtemp(prefix="reachkit-compilation-")
+        config.stash[_CACHE_OWNER] = os.environ[CACHE_VARIABLE]
+    jax.config.update("jax_compilation_cache_dir", os.environ[CACHE_VARIABLE])
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+
+
+def pytest_unconfigure(config):
+    folder = config.stash.get(_CACHE_OWNER, None)
+    if folder is not None:
+        shutil.rmtree(folder, ignore_errors=True)
+        del os.environ[CACHE_VARIABLE]
+
+
+_CACHE_OWNER = pytest.StashKey[str]()
 
 
 def make_random_chain(

@@ -15,7 +15,7 @@ import jax
 import numpy as np
 import pytest
 import scipy.linalg
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from reachkit._linalg import (
@@ -302,6 +302,7 @@ def semidefinite_residual_bound(A, y, z):
 
 @settings(max_examples=20, deadline=None)
 @given(seeds, st.integers(1, UNROLL_MAX))
+@example(497589467, 6)  # failed in CI before the pivoting (another draw of the ranks)
 def test_semidefinite_solve_solves_consistent_rank_deficient_systems(seed, k):
     """A = X X^T of rank r <= k and b = A z in its range: the result solves A y = b to
     the backward error of pivoted Cholesky (`semidefinite_residual_bound`, independent

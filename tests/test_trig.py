@@ -8,14 +8,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from reachkit._trig import REDUCTION_MAX, cos, sin, sincos
 
-#: fdlibm's kernels and reduction: within 2 ulp of the correctly rounded value (the
-#: module docstring), plus the reference's 2^-11 ulp.
-ULP = 2.0 + 2.0**-11
+#: fdlibm's kernels and reduction: below 1 ulp of the true value (the module
+#: docstring), plus the reference's 2^-11 ulp.
+ULP = 1.0 + 2.0**-11
 
 SINCOS = jax.jit(sincos)
 
@@ -32,7 +32,8 @@ def ulps(values, x, function) -> np.ndarray:
 
 @settings(max_examples=20, deadline=None)
 @given(st.integers(0, 2**32 - 1), st.sampled_from([1.0, 4.0, 100.0, REDUCTION_MAX]))
-def test_sincos_is_within_two_ulp(seed, limit):
+@example(1121, REDUCTION_MAX)  # 2.09 ulp before the reduction carried its tail
+def test_sincos_is_within_one_ulp(seed, limit):
     """Uniform angles in [-limit, limit], every quadrant and the reduction's range."""
     x = np.random.default_rng(seed).uniform(-limit, limit, 4096)
     s, c = (np.asarray(a) for a in SINCOS(x))
@@ -62,10 +63,15 @@ def test_sincos_is_the_same_under_vmap_and_has_exact_derivatives():
     assert np.array_equal(np.asarray(s), np.asarray(vs)) and np.array_equal(
         np.asarray(c), np.asarray(vc)
     )
-    _, (ds, dc) = jax.jvp(sincos, (jnp.asarray(x),), (jnp.full(64, 2.0),))
+    # Each comparison within one jitted program: XLA contracts the compensated
+    # arithmetic into FMAs where it fuses, so separately compiled (or eager)
+    # evaluations may differ in the last bit.
+    jvp = jax.jit(lambda x, dx: jax.jvp(sincos, (x,), (dx,)))
+    (s, c), (ds, dc) = jvp(jnp.asarray(x), jnp.full(64, 2.0))
     assert np.array_equal(np.asarray(ds), 2.0 * np.asarray(c))
     assert np.array_equal(np.asarray(dc), -2.0 * np.asarray(s))
-    grad = jax.vmap(jax.grad(lambda t: sin(t) ** 2 + cos(t) ** 2))(jnp.asarray(x))
+    grad = jax.jit(jax.vmap(jax.grad(lambda t: sin(t) ** 2 + cos(t) ** 2)))(jnp.asarray(x))
     assert np.abs(np.asarray(grad)).max() <= 4 * np.finfo(float).eps
-    second = jax.vmap(jax.grad(jax.grad(sin)))(jnp.asarray(x))
-    assert np.array_equal(np.asarray(second), -np.asarray(s))
+    second = jax.jit(lambda x: (sin(x), jax.vmap(jax.grad(jax.grad(sin)))(x)))
+    s, dds = second(jnp.asarray(x))
+    assert np.array_equal(np.asarray(dds), -np.asarray(s))

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 import scipy.signal
-from hypothesis import assume, given, settings
+from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 
 from reachkit.control.multiref.vite import Vite
@@ -84,9 +84,23 @@ def test_critical_beta_gives_double_root_and_its_closed_form(alpha, tau):
     assert np.all(errors >= 0)
 
 
+def amplified_round_off(m, steps: int, size: float) -> float:
+    """A bound on how far two evaluations of the recurrence x_{t+1} = M x_t + b that
+    round differently can drift apart within `steps` steps: each step rounds at a few
+    eps relative to the state's size, and an error made at step s grows by M^(t - s),
+    so 8 eps size sum_t |M^t|_inf. Negligible for a contracting M; for an unstable one
+    (alpha tau > 1, a random draw) the recurrence amplifies its own round-off and the
+    two evaluations part at that rate, whatever the accuracy of either."""
+    powers = [np.linalg.matrix_power(m, t) for t in range(steps + 1)]
+    return 8 * np.finfo(float).eps * size * sum(np.abs(p).sum(axis=1).max() for p in powers)
+
+
 @settings(max_examples=30, deadline=None)
 @given(params, st.lists(st.floats(-1, 1), min_size=9, max_size=9))
+@example((1.0, 1.0, 2.0), [0.3976661951863697] + [0.0] * 5 + [0.3976661951863697, 0.0, 0.0])
 def test_rollout_matches_dlsim_and_matrix_power(abt, values):
+    """Both references to 1e-10 of the states' size, plus the round-off that an
+    unstable recurrence amplifies (`amplified_round_off`)."""
     alpha, beta, tau = abt
     assume(tau <= 5)
     r0, v0, target = np.reshape(values, (3, 3))
@@ -95,6 +109,8 @@ def test_rollout_matches_dlsim_and_matrix_power(abt, values):
     b = np.array([[q], [alpha * beta * tau]])
     vite = Vite(alpha, beta, tau)
     positions, velocities = rollout(vite, r0, v0, target, 40)
+    m = np.asarray(vite.transition_matrix())
+    round_off = amplified_round_off(m, 40, max(1.0, np.abs(values).max()))
     for i in range(3):
         _, _, states = scipy.signal.dlsim(
             (a, b, np.eye(2), np.zeros((2, 1)), 1.0),
@@ -103,11 +119,12 @@ def test_rollout_matches_dlsim_and_matrix_power(abt, values):
         )
         got = np.stack([positions[:, i], velocities[:, i]], axis=1)
         scale = max(1.0, np.abs(states).max())
-        np.testing.assert_allclose(got, states, rtol=0, atol=1e-10 * scale)
-    m = np.asarray(vite.transition_matrix())
+        np.testing.assert_allclose(got, states, rtol=0, atol=1e-10 * scale + round_off)
     power = np.linalg.matrix_power(m, 40) @ np.stack([r0 - target, v0])
     scale = max(1.0, np.abs(power).max())
-    np.testing.assert_allclose(positions[-1] - target, power[0], atol=1e-10 * scale)
+    np.testing.assert_allclose(
+        positions[-1] - target, power[0], rtol=0, atol=1e-10 * scale + round_off
+    )
     expected_polynomial = [1.0, -(2 - p - q), 1 - p]  # the recurrence's
     np.testing.assert_allclose(np.poly(m), expected_polynomial, atol=1e-12 * scale)
 
