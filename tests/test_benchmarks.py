@@ -81,6 +81,7 @@ def _check_reach_row(r, reaches: int, chunks: int, reference_reaches: int) -> No
     assert r.reference_gap < 1e-9
 
 
+@pytest.mark.slow
 def test_reaches_end_on_target_and_match_the_reference_loop(arm):
     row = primitives.reach_row(arm, reaches=4, chunk=2, reference_reaches=2)
     _check_reach_row(row, 4, 2, 2)

@@ -71,6 +71,7 @@ def stepped():
     return np.asarray(errors), states
 
 
+@pytest.mark.slow
 def test_sweep_classifies_like_stepping_every_step(sweep, stepped):
     """Re-sampling theta_T only for the rows whose drift calls for it is `step`'s
     sequence: the same reached flags, first steps within tol (error before step k + 1

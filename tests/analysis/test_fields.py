@@ -56,6 +56,7 @@ def _table1_start():
     return np.array([q1, np.pi / 2]), y0, np.linalg.inv(J @ np.linalg.solve(M, J.T))
 
 
+@pytest.mark.slow
 def test_clamped_field_is_lambda_times_the_quintic_and_the_stiffness(arm, constant_set):
     # The limb held at x0: z = z0 = [y0, 0], z_d = [y0 + s d, s' d], d = y_c - y0 (Table 4's
     # quintic s), so phi = s'' d + G (z0 - z_d) = [s'' I - G_p s - G_v s'] d, [G_p, G_v] =

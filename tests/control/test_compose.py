@@ -213,6 +213,7 @@ def hand_written_multi_rate(plant, outer, inner, x0, task, dt, every, updates):
     return jnp.concatenate([x0[None], states.reshape(-1, x0.shape[0])])
 
 
+@pytest.mark.slow
 def test_multi_rate_cascade_is_the_hand_written_loop(random_chain, close):
     """Hersch-Billard's loop: a kinematic controller at 20 Hz (k = 50 steps of 1 ms)
     feeds joint references to a PD position controller with gravity compensation."""

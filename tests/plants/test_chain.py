@@ -121,6 +121,7 @@ def _angular_velocity(chain, q, qd):
     return jnp.stack([w[2, 1], w[0, 2], w[1, 0]])
 
 
+@pytest.mark.slow
 @EXAMPLES
 @given(seed=SEEDS, massless=st.booleans())
 def test_chain_identities(random_chain, close, fast_jit, seed, massless):
@@ -205,6 +206,7 @@ def batched(chain, qs, qds, taus):
     }
 
 
+@pytest.mark.slow
 def test_jit_vmap_grad_without_nan(random_chain, close, fast_jit):
     rng = np.random.default_rng(9)
     chain = random_chain(rng, STRUCTURES["PR"])

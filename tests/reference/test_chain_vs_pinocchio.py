@@ -174,6 +174,7 @@ def random_state(rng, n):
 
 
 # ------------------------------------------------------------------ random chains
+@pytest.mark.slow
 @pytest.mark.parametrize("structure", list(STRUCTURES))
 @EXAMPLES
 @given(seed=SEEDS)
@@ -196,6 +197,7 @@ def test_chain_with_massless_links_matches_pinocchio(random_chain, compare, seed
     compare(chain, model, frame_id, q, qd, qdd, tau, "shoulder")
 
 
+@pytest.mark.slow
 @EXAMPLES
 @given(seed=SEEDS)
 def test_planar_chain_matches_pinocchio(compare, seed):
@@ -260,6 +262,7 @@ def robot(request):
     return request.param, chain, model, frame_id
 
 
+@pytest.mark.slow
 @EXAMPLES
 @given(seed=SEEDS)
 def test_robot_matches_pinocchio(compare, robot, seed):

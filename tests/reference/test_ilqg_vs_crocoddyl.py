@@ -69,6 +69,7 @@ def compare(knots: int, bounded: bool, solver_class=None):
 
 # The unbounded case is slow (its own compilation of the solver without the box QP) and
 # also checked at 500 knots by the slow test below; the default run keeps the bounded one.
+@pytest.mark.slow
 @pytest.mark.parametrize("bounded", [pytest.param(False, marks=pytest.mark.slow), True])
 def test_reaching_matches_crocoddyl(bounded):
     ours, us = compare(KNOTS, bounded)

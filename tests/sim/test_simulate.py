@@ -512,6 +512,7 @@ def single(x0, task, key):
     return simulate(ARM, PD, x0, task, BATCH_DT, BATCH_STEPS, **OPTIONS, key=key)
 
 
+@pytest.mark.slow
 def test_batch_equals_a_loop_of_simulate_with_split_keys():
     key = jax.random.key(11)
     out = batch(BATCH_X0, JOINT_TASK, key)
@@ -706,6 +707,7 @@ def final_hand_error(kp):
     return jnp.sum((traj.outputs[-1] - GRAD_GOAL) ** 2)
 
 
+@pytest.mark.slow
 def test_gradient_through_the_rollout_matches_central_differences():
     kp = jnp.asarray(40.0)
     gradient = float(jax.grad(final_hand_error)(kp))

@@ -49,6 +49,7 @@ def rollout(task):
     return traj, states[:, :2], states[:, 2:]
 
 
+@pytest.mark.slow
 def test_outputs_are_the_hand_position():
     traj, q, _ = rollout(Task.reach(Y0 + np.array([0.1, 0.05]), T))
     np.testing.assert_allclose(traj.outputs, hand(q), atol=1e-14)
@@ -81,6 +82,7 @@ def test_reaches_a_fixed_target_on_a_straight_minimum_jerk_path():
     assert np.argmax(speed) == pytest.approx(round(T / 2 / DT), abs=1)
 
 
+@pytest.mark.slow
 def test_follows_a_jump_and_ends_at_the_second_target():
     first, second = Y0 + np.array([0.1, 0.1]), Y0 + np.array([-0.05, 0.15])
     # The jump at T/2: the first reach is at peak speed, with zero acceleration.

@@ -119,6 +119,7 @@ def _states(draw, name: str):
     return np.concatenate([q, qd]), v, w
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", list(CHAINS))
 def test_linearizations_over_random_states(name):
     """Eq. (35): y'' = v to 1e-9 under u = alpha v + beta (plain; on redundant
@@ -269,6 +270,7 @@ def _straight_reach(chain, controller, q0, goal, duration=0.6, steps=400, dt=0.0
     return x0, simulate(chain, controller, x0, task, dt, steps)
 
 
+@pytest.mark.slow
 def test_closed_loop_tracks_a_straight_hand_path_on_the_nori_frezza_arm():
     chain = CHAINS["nori_frezza_arm"]
     controller = IOLinearizingController(chain)

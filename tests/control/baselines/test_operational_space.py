@@ -72,6 +72,7 @@ def torques(arm):
     return (q, qd, pdd), jax.jit(jax.vmap(all_methods))(q, qd, pdd)
 
 
+@pytest.mark.slow
 def test_dynamic_and_compensated_methods_reach_the_desired_acceleration(torques):
     """Without noise, the dynamic methods and the compensated kinematic ones give the
     hand p''* to round-off (through the solves' conditioning); damped least squares

@@ -200,6 +200,7 @@ def test_basis_dynamics_is_the_fitted_model_on_the_low_level():
         BasisDynamics(fit, lambda y: jnp.concatenate([y, y]), second_order=True)
 
 
+@pytest.mark.slow
 def test_task_rates_and_hand_force():
     """task_rates is H (a + B u) (the chain's own y' = [p'; J qdd + Jdot qd]); the hand
     force solves J^T f = tau exactly on the 2-link arm and in the least-squares sense

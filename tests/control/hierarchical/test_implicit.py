@@ -53,6 +53,7 @@ def _augmented(x, v):
     return out
 
 
+@pytest.mark.slow
 def test_augmented_plant_is_the_plant_under_the_low_level():
     """x' = a + B u(v, x); u is linear in v (eq. 11 and 37 without a potential), so the
     control-affine form at v = 0 is exact to round-off."""
@@ -78,6 +79,7 @@ def _rates(x, v):
     )
 
 
+@pytest.mark.slow
 def test_implicit_low_level_leaves_the_passive_dynamics_to_the_high_level():
     """With eq. (37), p'' = v + (H a)_p'': the command is the hand acceleration less the
     passive part, which the explicit low level (eq. 11, f = [p'; 0]) cancels instead

@@ -58,6 +58,7 @@ def states(chain, count, seed=0):
     return jnp.asarray(np.concatenate([q, qd], 1)), jnp.asarray(rng.uniform(-10, 10, (count, 2)))
 
 
+@pytest.mark.slow
 def test_hand_state_with_point_mass_dynamics_is_eq_53(arm):
     """u = (J M^-1)^+ (p''* - Jdot qd + J M^-1 n) (eq. 53) for R = I, and the arm then has
     the commanded hand acceleration: J qdd + Jdot qd = v (the constraint's second row;
@@ -81,6 +82,7 @@ def test_hand_state_with_point_mass_dynamics_is_eq_53(arm):
     assert np.all(np.abs(np.asarray(hand - v)) <= tol)
 
 
+@pytest.mark.slow
 def test_hand_position_needs_the_predictive_dynamics(arm):
     """y = p: H B = 0 (torque does not move the hand's position instantaneously); with
     the predictive dynamics of a 10 ms step, H B~ has full rank and u meets eq. (7)
@@ -124,6 +126,7 @@ def target_posture(x):
     return 0.5 * jnp.sum((x[3:] - jnp.array([0.3, 0.5, -0.2])) ** 2)
 
 
+@pytest.mark.slow
 def test_potential_lowers_the_cost_of_eq_12(arm):
     """With g(x) the constraint still holds, and the cost 1/2 u^T R u + (a + B u)^T grad g
     of eq. (12) is no larger than at the solution of eq. (11), which ignores g (eq. 14
@@ -194,6 +197,7 @@ def test_implicit_method_constraint_is_g_v(arm):
     np.testing.assert_allclose(jnp.einsum("bij,bj->bi", X[:, 2:], u), v, rtol=0, atol=1e-9)
 
 
+@pytest.mark.slow
 def test_batched_equals_single(arm):
     low = HierarchicalLowLevel(arm, hand_state(arm), point_mass_dynamics(2), np.eye(3))
     x, v = states(arm, 5, seed=4)
@@ -227,6 +231,7 @@ def pulling_plant(lower=0.0, upper=1.0):
     return LinearPlant(np.zeros((2, 2)), B, u_min=lower, u_max=upper)
 
 
+@pytest.mark.slow
 def test_qp_low_level_respects_the_bounds_and_the_constraint():
     """solver "qp": eq. (7) with 0 <= u <= 1. Where the least-cost solution of eq. (11)
     has negative entries the QP clamps them and still meets B u = v; with loose bounds
@@ -256,6 +261,7 @@ def test_qp_low_level_respects_the_bounds_and_the_constraint():
     np.testing.assert_allclose(looser.control(v, x), unbounded, rtol=0, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_qp_warm_start_in_a_cascade_gives_the_cold_solutions():
     """In a hierarchy the "qp" low level warm-starts each step from the last active set;
     the controls equal the cold-started QP's at the same states."""

@@ -42,6 +42,7 @@ def bound(X, W, *values) -> float:
 shapes = st.tuples(st.integers(0, 10_000), st.integers(1, 4), st.integers(0, 4))
 
 
+@pytest.mark.slow
 @settings(max_examples=30, deadline=None)
 @given(shapes)
 def test_least_cost_control_is_the_constrained_minimizer(args):
@@ -70,6 +71,7 @@ def test_identity_weight_gives_moore_penrose():
     np.testing.assert_allclose(least_cost_control(X, np.eye(5), c), pinv @ c, atol=1e-13)
 
 
+@pytest.mark.slow
 @settings(max_examples=30, deadline=None)
 @given(shapes)
 def test_potential_control_solves_eq_13(args):

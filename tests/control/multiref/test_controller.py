@@ -145,6 +145,7 @@ def random_state(rng, controller):
     )
 
 
+@pytest.mark.slow
 def test_one_step_is_eqs_19_to_27_written_out():
     rng = np.random.default_rng(0)
     for trial in range(4):
@@ -446,6 +447,7 @@ def panda_reaches(targets: int):
         assert np.all((theta > lower) & (theta < upper))
 
 
+@pytest.mark.slow
 def test_a_7_dof_arm_from_urdf_reaches():
     panda_reaches(1)
 

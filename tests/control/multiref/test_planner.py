@@ -74,6 +74,7 @@ def cascade():
     return tracker, traj
 
 
+@pytest.mark.slow
 def test_the_tracker_receives_the_interpolated_controller_trajectory(trajectory, cascade):
     """At plant step i (t = i dt, command j = i // 50, s = (i mod 50) / 50) the PD loop
     tracks q_d = c_j + s (c_{j+1} - c_j), qd_d = (c_{j+1} - c_j) / 50 ms, with c_j the
@@ -129,6 +130,7 @@ def test_interpolate_is_the_segment_and_holds_after_the_period():
 MEASURED = np.concatenate([Q0, np.zeros(4)])
 
 
+@pytest.mark.slow
 def test_stream_compiles_once_and_the_last_target_goes_on(trajectory):
     """default "last": losing the target changes nothing (the commands are the
     controller's trajectory every K steps); switching None <-> target does not

@@ -78,6 +78,7 @@ def test_closest_sample_prefers_the_box_and_falls_back_to_any_valid_one():
     np.testing.assert_array_equal(np.asarray(chosen), samples[np.argmin(distances)])
 
 
+@pytest.mark.slow
 def test_initial_target_is_the_closest_valid_sample_on_the_manifold():
     target, theta = ARM.fk(inside([0.6, 0.4, 0.7, 0.3])), inside([0.2, 0.5, 0.4, 0.8])
     theta_target, found = initial(target, theta)
@@ -194,6 +195,7 @@ def free_and_guarded(target, theta):
     return jax.lax.scan(step, (start, start), None, length=30)[1]
 
 
+@pytest.mark.slow
 def test_drift_guard_keeps_theta_target_on_the_manifold_and_in_the_box():
     # Random targets and configurations theta far from Theta_T (seeded): the literal
     # eq. (27) makes full null-space steps of the size of |theta - theta_T|.

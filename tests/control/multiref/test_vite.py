@@ -95,6 +95,7 @@ def amplified_round_off(m, steps: int, size: float) -> float:
     return 8 * np.finfo(float).eps * size * sum(np.abs(p).sum(axis=1).max() for p in powers)
 
 
+@pytest.mark.slow
 @settings(max_examples=30, deadline=None)
 @given(params, st.lists(st.floats(-1, 1), min_size=9, max_size=9))
 @example((1.0, 1.0, 2.0), [0.3976661951863697] + [0.0] * 5 + [0.3976661951863697, 0.0, 0.0])

@@ -87,6 +87,7 @@ def test_weighted_gramian_matches_quadrature(close):
     close("R-weighted W_T", ours, scipy_gramian(A, B, 1.7, np.linalg.inv(R)), rtol=1e-10)
 
 
+@pytest.mark.slow
 @settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     shape=st.sampled_from([(2, 1), (4, 2)]),  # (n, m): few shapes, few compilations

@@ -113,6 +113,7 @@ def test_superposition_equals_linearized_control(fast_jit):
         np.testing.assert_allclose(Phi, each, rtol=1e-10, atol=1e-10)
 
 
+@pytest.mark.slow
 @settings(max_examples=5, deadline=None)
 @given(x0=state, xf=state)
 def test_superposition_reaches_final_state(reach, x0, xf):

@@ -130,6 +130,7 @@ def test_grown_arms_follow_their_own_primitives_and_the_same_joint_trajectory(fa
         np.testing.assert_allclose(invariant.states[-1], XF, atol=REACH_TOLERANCE)
 
 
+@pytest.mark.slow
 def test_the_reference_combinators_on_a_grown_arm_miss(family):
     # Without recomputing mu, a grown arm receives the reference arm's torques.
     primitives = family["primitives"].for_chain(grown((1, 1, 1, 1)))

@@ -118,6 +118,7 @@ def test_table4_combinators_are_eq42(close):
     close("G", primitive_set.feedback.G, TABLE4_GAIN, rtol=0)
 
 
+@pytest.mark.slow
 def test_feedback_corrects_perturbed_start_and_disturbance(rollout):
     """Eqs. (24)-(26): Table 4's constant G, and Note 7's time-varying gain more so,
     bring the error at T below that of the feedforward primitives alone."""

@@ -211,6 +211,7 @@ def _task_state(case: Case, x) -> np.ndarray:
     return np.asarray(x if case.space == "joint" else _output_state(case.plant, jnp.asarray(x)))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", CASE_PARAMS)
 def test_before_the_jump_the_run_is_the_single_target_run(runs, name):
     """Until the jump both runs integrate the same plan by the same compiled reference:

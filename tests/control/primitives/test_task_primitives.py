@@ -209,6 +209,7 @@ def test_table4_set_refuses_a_final_velocity_and_keeps_its_target():
 # ------------------------------------------------------ Problem 2 on the Table 1 arm
 
 
+@pytest.mark.slow
 @settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(x0=arm_state, target=arm_target)
 def test_five_primitives_reach_any_output_state(reach, x0, target):
@@ -266,6 +267,7 @@ def test_simulate_sample_and_hold_error_is_first_order(hand_state):
     assert 1.8 < errors[0] / errors[1] < 2.2, errors
 
 
+@pytest.mark.slow
 def test_simulate_accepts_a_moving_target_in_the_workspace(hand_state):
     """`simulate` validates the moving target (its segment start) against the
     workspace: this path passes, and the hand ends on z_f up to the sample-and-hold
@@ -317,6 +319,7 @@ def null_space_speed(plant, x):
     return float(np.linalg.norm(null_projector(plant, x[: plant.nq]) @ x[plant.nq :]))
 
 
+@pytest.mark.slow
 def test_redundant_chain_reaches_with_five_primitives_and_damped_null_motion(reach):
     """planar_family(3) (m = 3, p = 2): the same 2p + 1 = 5 primitives reach z_f
     (y'' = v is exact with or without null-space damping), starting with 1 rad/s of
@@ -373,6 +376,7 @@ HULL_POINTS = POINTS[:4]  # K = 2p = 4 affinely independent points of R^4
 HULL_TASK = TaskPrimitiveController(ARM, affine_hull_primitive_set(HULL_POINTS, T, feedback=GAIN))
 
 
+@pytest.mark.slow
 @settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     x0=arm_state,

@@ -96,6 +96,7 @@ def runs(fast_jit):
 _output_state = eqx.filter_jit(jax.vmap(output_state, in_axes=(None, 0)))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", list(TARGETS))
 def test_the_same_primitives_reach_the_hand_target_in_T_over_alpha(runs, name):
     """z(T / alpha) = z_f for alpha in {0.5, 1, 2}, a fixed target and a moving one (a

@@ -165,6 +165,7 @@ def _chain_checks(arm, prims, x0, xf, alpha):
     return jnp.sum(w), superposed, direct, _reference_chain(arm, prims, x0, xf, alpha)
 
 
+@pytest.mark.slow
 def test_chain_version_reaches_target_and_weights_sum_to_one():
     arm = plants.get("nori_frezza_arm")
     assert arm.nq == NQ
@@ -220,6 +221,7 @@ def _unscaled_rollout(pair, x0, xf):
     )
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "chain, prims",
     [
@@ -252,6 +254,7 @@ _speed = st.floats(-0.5, 0.5)
 _state = st.tuples(_angle, _elbow, _speed, _speed).map(np.array)
 
 
+@pytest.mark.slow
 @settings(max_examples=12, deadline=None)
 @given(_state, _state, st.sampled_from(ALPHAS) | st.floats(0.4, 3.5))
 def test_trajectory_is_the_unscaled_reach_time_compressed(fast_jit, x0, xf, alpha):
@@ -444,6 +447,7 @@ def _double_integrator_closed_loop(prims, z_planned, z_start, zf, alpha, samples
     return normalize_state(states, alpha, NQ)
 
 
+@pytest.mark.slow
 def test_time_scaled_feedback_closed_loop_is_alpha_invariant_in_normalized_time():
     """Started off the planned state, the time-scaled feedback corrects the error the
     same way for every alpha: D_alpha z(s / alpha) is the alpha = 1 closed loop from

@@ -6,9 +6,13 @@ import json
 
 import equinox as eqx
 import numpy as np
+import pytest
 
 from reachkit import plants
 from reachkit.experiments import DemoReach, ExperimentConfig
+
+#: The experiment's quick run takes over 10 s on the 2-core CI machine (-m slow).
+pytestmark = pytest.mark.slow
 
 ID = "demo-nf-circle"
 

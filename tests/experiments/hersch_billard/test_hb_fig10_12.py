@@ -8,10 +8,14 @@ import json
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 import reachkit.experiments.hersch_billard.hb_fig10_12  # noqa: F401  (registers hb-fig10-12)
 from reachkit import plants
 from reachkit.experiments.hersch_billard.hb_fig10_12 import HBFig10to12, multiref_reach
+
+#: The experiment's quick run takes over 10 s on the 2-core CI machine (-m slow).
+pytestmark = pytest.mark.slow
 
 ID = "hb-fig10-12"
 CHECK_NAMES = {

@@ -7,10 +7,14 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 
 import reachkit.experiments.hersch_billard.hb_fig15  # noqa: F401  (registers hb-fig15)
 from reachkit import plants
 from reachkit.experiments.hersch_billard.hb_fig15 import target_sequences
+
+#: The experiment's quick run takes over 10 s on the 2-core CI machine (-m slow).
+pytestmark = pytest.mark.slow
 
 ID = "hb-fig15"
 CHECK_NAMES = {

@@ -13,6 +13,9 @@ from reachkit.control.primitives.primitive_set import TABLE4_GAIN
 from reachkit.experiments import ExperimentConfig
 from reachkit.experiments.nori_frezza.nf_fig3 import NFFig3, intervals
 
+#: The experiment's quick run takes over 10 s on the 2-core CI machine (-m slow).
+pytestmark = pytest.mark.slow
+
 ID = "nf-fig3"
 INVARIANTS = {
     "field vanishes at the convergence point [N]",

@@ -6,10 +6,14 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 
 import reachkit.experiments.nori_frezza.nf_growth  # noqa: F401  (registers nf-growth)
 from reachkit.experiments.nori_frezza import nf_growth
 from reachkit.experiments.nori_frezza.nf_growth import NFGrowth, growth_path
+
+#: The experiment's quick run takes over 10 s on the 2-core CI machine (-m slow).
+pytestmark = pytest.mark.slow
 
 ID = "nf-growth"
 CHECK_NAMES = {

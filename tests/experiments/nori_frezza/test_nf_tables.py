@@ -11,6 +11,9 @@ import pytest
 
 from reachkit.experiments.nori_frezza.nf_tables import PRINT_HALF_UNIT, TABLE2_M, NFTables
 
+#: The experiment's quick run takes over 10 s on the 2-core CI machine (-m slow).
+pytestmark = pytest.mark.slow
+
 ID = "nf-tables"
 ERRATA = {
     "Table 2: M",

@@ -8,11 +8,15 @@ import json
 
 import equinox as eqx
 import numpy as np
+import pytest
 
 import reachkit.experiments.nori_frezza.nf_timescale  # noqa: F401  (registers nf-timescale)
 from reachkit import plants
 from reachkit.experiments import ExperimentConfig
 from reachkit.experiments.nori_frezza.nf_timescale import NFTimescale
+
+#: The experiment's quick run takes over 10 s on the 2-core CI machine (-m slow).
+pytestmark = pytest.mark.slow
 
 ID = "nf-timescale"
 FAMILY = "minimum_jerk"  # the quick run's family

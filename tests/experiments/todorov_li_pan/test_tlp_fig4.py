@@ -9,11 +9,15 @@ import json
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 import reachkit.experiments.todorov_li_pan.tlp_fig4  # noqa: F401  (registers tlp-fig4)
 from reachkit import plants
 from reachkit.control.baselines.operational_space import eq54_forms
 from reachkit.experiments.todorov_li_pan.tlp_fig4 import METHODS, TLPFig4
+
+#: The experiment's quick run takes over 10 s on the 2-core CI machine (-m slow).
+pytestmark = pytest.mark.slow
 
 ID = "tlp-fig4"
 CHECK_NAMES = {
