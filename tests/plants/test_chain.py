@@ -172,6 +172,7 @@ def test_rk4_rollout_conserves_energy(random_chain, fast_jit):
     assert kinetic.max() - kinetic.min() > 1e-3 * scale
 
 
+@pytest.mark.slow
 def test_friction_dissipates_energy(random_chain, fast_jit):
     """With tau = 0 and friction, dE/dt = -qd^T F qd < 0."""
     rng = np.random.default_rng(8)

@@ -91,6 +91,7 @@ def test_reaching_matches_crocoddyl_500_knots(bounded, solver_class):
     compare(500, bounded, solver_class)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("bounded", [False, True])
 def test_native_crocoddyl_models_solve_the_same_problem(bounded):
     """Crocoddyl's own Pinocchio/RK4 models (the benchmark's reference) reach the same

@@ -138,6 +138,7 @@ def test_the_reference_combinators_on_a_grown_arm_miss(family):
     assert np.abs(missed.states[-1, :2] - XF[:2]).max() > 10 * REACH_TOLERANCE
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("h", [0, 3])
 def test_each_vertex_primitive_is_its_vertex_s_chain_primitive_and_reaches(family, h):
     # Prop. 7: Phi^{k,h} is the section 5.1 primitive of chain p^h, so alone
