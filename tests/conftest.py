@@ -21,6 +21,7 @@ if TYPE_CHECKING:
 
 #: The environment variable that hands the run's compilation cache to the xdist workers.
 CACHE_VARIABLE = "REACHKIT_TEST_COMPILATION_CACHE"
+_CACHE_OWNER = pytest.StashKey[str]()
 
 
 def pytest_configure(config):
@@ -28,9 +29,9 @@ def pytest_configure(config):
     folder that the controller creates (the xdist workers, started after this hook,
     inherit its path) and removes at the end. `_release_compiled_code` drops the
     executables after each module; with the cache, a program that another module or
-    the other worker has compiled (the same HLO: an experiment's controller in its unit
-    tests and in its quick run) is loaded instead of compiled again. Every run starts
-    empty, so a clean clone and a second local run take the same time."""
+    the other worker has already compiled (the same HLO) is loaded instead of compiled
+    again. Every run starts empty, so a clean clone and a second local run take the
+    same time."""
     if CACHE_VARIABLE not in os.environ:
         os.environ[CACHE_VARIABLE] = tempfile.mkdtemp(prefix="reachkit-compilation-")
         config.stash[_CACHE_OWNER] = os.environ[CACHE_VARIABLE]
@@ -44,9 +45,6 @@ def pytest_unconfigure(config):
     if folder is not None:
         shutil.rmtree(folder, ignore_errors=True)
         del os.environ[CACHE_VARIABLE]
-
-
-_CACHE_OWNER = pytest.StashKey[str]()
 
 
 def make_random_chain(

@@ -32,7 +32,7 @@ def ulps(values, x, function) -> np.ndarray:
 
 @settings(max_examples=20, deadline=None)
 @given(st.integers(0, 2**32 - 1), st.sampled_from([1.0, 4.0, 100.0, REDUCTION_MAX]))
-@example(1121, REDUCTION_MAX)  # 2.09 ulp before the reduction carried its tail
+@example(1121, REDUCTION_MAX)  # above 2 ulp before the reduction carried its tail
 def test_sincos_is_within_one_ulp(seed, limit):
     """Uniform angles in [-limit, limit], every quadrant and the reduction's range."""
     x = np.random.default_rng(seed).uniform(-limit, limit, 4096)
@@ -75,3 +75,39 @@ def test_sincos_is_the_same_under_vmap_and_has_exact_derivatives():
     second = jax.jit(lambda x: (sin(x), jax.vmap(jax.grad(jax.grad(sin)))(x)))
     s, dds = second(jnp.asarray(x))
     assert np.array_equal(np.asarray(dds), -np.asarray(s))
+
+
+#: pi to 80 digits (decimal; the reference of `test_reduction_carries_the_tail`).
+PI = "3.1415926535897932384626433832795028841971693993751058209749445923078164062862089"
+
+
+def test_reduction_carries_the_tail():
+    """x = k pi/2 + y0 + y1 against decimal arithmetic at 60 digits, for uniform x and
+    for the doubles nearest to k pi/2 (the worst cancellations) up to REDUCTION_MAX.
+    The bound: the first iteration represents pi/2 to 85 bits and is kept only where
+    y lost at most 16 bits to cancellation against x, the second (118 bits) where it
+    lost at most 49, the third has 151 bits and a double within 2^13 comes no closer
+    than about 2^-62 |x| to a multiple of pi/2; each leaves y0 + y1 good to about 68
+    bits of y, less a few bits of the double-double arithmetic: 2^-64 |y|."""
+    import decimal
+
+    from reachkit._trig import _reduce
+
+    decimal.getcontext().prec = 60
+    half_pi = decimal.Decimal(PI) / 2
+    rng = np.random.default_rng(0)
+    k = np.arange(1, int(REDUCTION_MAX / (np.pi / 2)) + 1)
+    nearest = np.array([float(int(m) * half_pi) for m in k])
+    x = np.concatenate(
+        [
+            rng.uniform(-REDUCTION_MAX, REDUCTION_MAX, 2000),
+            nearest,
+            np.nextafter(nearest, np.inf),
+            -np.nextafter(nearest, 0),
+        ]
+    )
+    quadrant, y0, y1 = (np.asarray(a) for a in jax.jit(_reduce)(x))
+    for xi, ki, a, b in zip(x, quadrant, y0, y1, strict=True):
+        exact = decimal.Decimal(float(xi)) - int(ki) * half_pi
+        error = abs(decimal.Decimal(float(a)) + decimal.Decimal(float(b)) - exact)
+        assert error <= abs(exact) * decimal.Decimal(2) ** -64, (xi, a, b, exact)

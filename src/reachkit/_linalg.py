@@ -205,7 +205,7 @@ def semidefinite_solve(matrix, rhs):
     S_pp), so the computed factor is the exact one of some A + E with |E| <= c k eps
     max_i A_ii. Without it a pivot that is zero in exact arithmetic but a few eps of
     round-off above the tolerance is kept and its tiny square root amplifies the
-    rounding of its column (a residual near 1e-4 |b| for rank 4 of k = 6). Once the
+    rounding of its column. Once the
     largest remaining pivot is at or below k eps max_i A_ii (the size of the rounding
     errors of A's own entries, |A|_2 <= k max_i A_ii), every later one is too: their
     columns of L and entries of y are zero, and the rest is solved exactly. For b in
@@ -223,13 +223,12 @@ def semidefinite_solve(matrix, rhs):
     k = matrix.shape[-1]
     if k > UNROLL_MAX:
         return jnp.linalg.lstsq(matrix, rhs)[0]
-    eps = np.finfo(float).eps
     index = jnp.arange(k)
     schur = matrix
-    tolerance = k * eps * jnp.max(jnp.diagonal(matrix, axis1=-2, axis2=-1), axis=-1)
+    tolerance = k * np.finfo(float).eps * jnp.max(jnp.diagonal(matrix, axis1=-2, axis2=-1), axis=-1)
     unused = jnp.ones(matrix.shape[:-1], bool)
     steps = []  # (one-hot pivot, column of L, 1 / L_pp or 0 for a dropped pivot)
-    for _ in range(k):
+    for j in range(k):
         diagonal = jnp.where(unused, jnp.diagonal(schur, axis1=-2, axis2=-1), -jnp.inf)
         chosen = index == jnp.argmax(diagonal, axis=-1)[..., None]
         column = jnp.sum(jnp.where(chosen[..., None, :], schur, 0.0), axis=-1)
@@ -243,7 +242,8 @@ def semidefinite_solve(matrix, rhs):
             jnp.where(kept, root, 0.0)[..., None],
             jnp.where(unused, column, 0.0) * inverse[..., None],
         )
-        schur = schur - factor[..., :, None] * factor[..., None, :]
+        if j < k - 1:
+            schur = schur - factor[..., :, None] * factor[..., None, :]
         steps.append((chosen, factor, inverse))
     residual = rhs
     z = []

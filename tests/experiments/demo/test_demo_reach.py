@@ -11,7 +11,7 @@ import pytest
 from reachkit import plants
 from reachkit.experiments import DemoReach, ExperimentConfig
 
-#: The experiment's quick run takes over 10 s on the 2-core CI machine (-m slow).
+#: The experiment's quick run takes over 15 s on the 2-core CI machine (-m slow).
 pytestmark = pytest.mark.slow
 
 ID = "demo-nf-circle"

@@ -14,7 +14,7 @@ import reachkit.experiments.hersch_billard.hb_fig10_12  # noqa: F401  (registers
 from reachkit import plants
 from reachkit.experiments.hersch_billard.hb_fig10_12 import HBFig10to12, multiref_reach
 
-#: The experiment's quick run takes over 10 s on the 2-core CI machine (-m slow).
+#: The experiment's quick run takes over 15 s on the 2-core CI machine (-m slow).
 pytestmark = pytest.mark.slow
 
 ID = "hb-fig10-12"

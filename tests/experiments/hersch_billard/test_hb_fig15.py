@@ -13,7 +13,7 @@ import reachkit.experiments.hersch_billard.hb_fig15  # noqa: F401  (registers hb
 from reachkit import plants
 from reachkit.experiments.hersch_billard.hb_fig15 import target_sequences
 
-#: The experiment's quick run takes over 10 s on the 2-core CI machine (-m slow).
+#: The experiment's quick run takes over 15 s on the 2-core CI machine (-m slow).
 pytestmark = pytest.mark.slow
 
 ID = "hb-fig15"

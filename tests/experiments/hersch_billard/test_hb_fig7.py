@@ -12,7 +12,7 @@ import reachkit.experiments.hersch_billard.hb_fig7  # noqa: F401  (registers hb-
 from reachkit.experiments import ExperimentConfig
 from reachkit.experiments.hersch_billard.hb_fig7 import FIG8_NAME, HBFig7
 
-#: The experiment's quick run takes over 10 s on the 2-core CI machine (-m slow).
+#: The experiment's quick run takes over 15 s on the 2-core CI machine (-m slow).
 pytestmark = pytest.mark.slow
 
 ID = "hb-fig7"

@@ -13,7 +13,7 @@ import reachkit.experiments.hersch_billard.hb_table1  # noqa: F401  (registers h
 from reachkit.experiments import ExperimentConfig
 from reachkit.experiments.hersch_billard.hb_table1 import HBTable1
 
-#: The experiment's quick run takes over 10 s on the 2-core CI machine (-m slow).
+#: The experiment's quick run takes over 15 s on the 2-core CI machine (-m slow).
 pytestmark = pytest.mark.slow
 
 ID = "hb-table1"

@@ -12,7 +12,7 @@ from reachkit import plants
 from reachkit.experiments import ExperimentConfig
 from reachkit.experiments.nori_frezza.nf_fig2 import NFFig2
 
-#: The experiment's quick run takes over 10 s on the 2-core CI machine (-m slow).
+#: The experiment's quick run takes over 15 s on the 2-core CI machine (-m slow).
 pytestmark = pytest.mark.slow
 
 ID = "nf-fig2"

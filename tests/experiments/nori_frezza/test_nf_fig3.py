@@ -13,7 +13,7 @@ from reachkit.control.primitives.primitive_set import TABLE4_GAIN
 from reachkit.experiments import ExperimentConfig
 from reachkit.experiments.nori_frezza.nf_fig3 import NFFig3, intervals
 
-#: The experiment's quick run takes over 10 s on the 2-core CI machine (-m slow).
+#: The experiment's quick run takes over 15 s on the 2-core CI machine (-m slow).
 pytestmark = pytest.mark.slow
 
 ID = "nf-fig3"

@@ -12,7 +12,7 @@ import reachkit.experiments.nori_frezza.nf_growth  # noqa: F401  (registers nf-g
 from reachkit.experiments.nori_frezza import nf_growth
 from reachkit.experiments.nori_frezza.nf_growth import NFGrowth, growth_path
 
-#: The experiment's quick run takes over 10 s on the 2-core CI machine (-m slow).
+#: The experiment's quick run takes over 15 s on the 2-core CI machine (-m slow).
 pytestmark = pytest.mark.slow
 
 ID = "nf-growth"

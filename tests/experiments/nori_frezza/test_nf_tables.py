@@ -11,7 +11,7 @@ import pytest
 
 from reachkit.experiments.nori_frezza.nf_tables import PRINT_HALF_UNIT, TABLE2_M, NFTables
 
-#: The experiment's quick run takes over 10 s on the 2-core CI machine (-m slow).
+#: The experiment's quick run takes over 15 s on the 2-core CI machine (-m slow).
 pytestmark = pytest.mark.slow
 
 ID = "nf-tables"

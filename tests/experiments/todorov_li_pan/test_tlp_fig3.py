@@ -12,7 +12,7 @@ import pytest
 import reachkit.experiments.todorov_li_pan.tlp_fig3  # noqa: F401  (registers tlp-fig3)
 from reachkit.experiments.todorov_li_pan.tlp_fig3 import CONTROLLERS, MIDDLE, _turns
 
-#: The experiment's quick run takes over 10 s on the 2-core CI machine (-m slow).
+#: The experiment's quick run takes over 15 s on the 2-core CI machine (-m slow).
 pytestmark = pytest.mark.slow
 
 ID = "tlp-fig3"

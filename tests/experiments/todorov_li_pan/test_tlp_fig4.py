@@ -16,7 +16,7 @@ from reachkit import plants
 from reachkit.control.baselines.operational_space import eq54_forms
 from reachkit.experiments.todorov_li_pan.tlp_fig4 import METHODS, TLPFig4
 
-#: The experiment's quick run takes over 10 s on the 2-core CI machine (-m slow).
+#: The experiment's quick run takes over 15 s on the 2-core CI machine (-m slow).
 pytestmark = pytest.mark.slow
 
 ID = "tlp-fig4"
