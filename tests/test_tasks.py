@@ -91,13 +91,17 @@ def test_stack_reaches_is_traceable():
             ValueError,
             "planar",
         ),
-        (
-            lambda arm: CentreOut.circle(plants.double_integrator(2), Q0, 4, 0.1, T),
-            TypeError,
-            "mechanical",
-        ),
+        (lambda arm: CentreOut.circle("arm", Q0, 4, 0.1, T), TypeError, "limb"),
     ],
 )
 def test_bad_setups_are_refused(arm, build, error, message):
     with pytest.raises(error, match=message):
         build(arm)
+
+
+def test_the_muscle_arm_starts_at_rest_with_zero_activation():
+    muscle = plants.get("muscle_arm")
+    reaches = CentreOut.circle(muscle, muscle.start_state()[:2], 8, 0.15, T)
+    np.testing.assert_array_equal(reaches.start_state, muscle.start_state())
+    distances = np.linalg.norm(reaches.targets - reaches.start, axis=1)
+    np.testing.assert_allclose(distances, 0.15, rtol=1e-14)

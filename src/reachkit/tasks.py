@@ -1,6 +1,7 @@
 """Reaching setups shared by experiments and benchmarks: a plant, its start and targets.
 
-`CentreOut`: a mechanical plant at rest at q0 reaches, in one movement time,
+`CentreOut`: a limb (a mechanical plant, or the muscle arm) at rest at q0 reaches, in
+one movement time,
 targets around its start hand position y0 = h(q0) in the plane of its output,
 y0 + r_k (cos a_k, sin a_k): `n` directions on a circle (the reaching experiments'
 8 targets every 45 degrees) or random directions and radii from a seed (the
@@ -15,7 +16,7 @@ import numpy as np
 from jax import Array
 
 from ._validate import check_finite, check_shape
-from .plants import AbstractMechanicalPlant, check_mechanical
+from .plants import AbstractPlant
 from .task import Task, stack_reaches
 
 
@@ -30,35 +31,42 @@ def _check_duration(value) -> None:
 
 
 class CentreOut(eqx.Module):
-    """Centre-out reaches of a mechanical plant with a planar task output (ny = 2).
+    """Centre-out reaches of a limb with a planar task output (ny = 2): a plant whose
+    state leads with its n_position >= 1 positions q (a mechanical plant's [q, qd], the
+    muscle arm's [q, qd, a]).
 
-    The plant starts at rest, x0 = [q0, 0] (`start_state`), its hand at
+    The plant starts at rest, x0 = [q0, 0] (`start_state`: every state after q zero,
+    the muscle arm's activations included), its hand at
     y0 = h(x0) (`start`) [m]; reach k goes to y0 + radii[k] (cos angles[k],
     sin angles[k]) (`targets`), angles [rad] from the output's first axis, radii
     [m], in `movement_time` T [s]. Build it with `CentreOut.circle` or
     `CentreOut.random`; `tasks()` and `initial_states()` are the batch for
     `simulate_batch`, `repeat` repeats each reach (e.g. once per noise sample).
 
-    Raises TypeError for a plant that is not mechanical, ValueError for an output
+    Raises TypeError for a plant without position states, ValueError for an output
     that is not planar, a wrong or non-finite q0, angles and radii that are not
     matching non-empty (n,) arrays, radii that are not positive, a movement time
     that is not positive, or a target beyond the plant's reach (`output_reach`).
     """
 
-    plant: AbstractMechanicalPlant
+    plant: AbstractPlant
     q0: np.ndarray
     angles: np.ndarray
     radii: np.ndarray
     movement_time: float
 
-    def __init__(self, plant: AbstractMechanicalPlant, q0, angles, radii, movement_time: float):
-        check_mechanical("plant", plant)
+    def __init__(self, plant: AbstractPlant, q0, angles, radii, movement_time: float):
+        if not (isinstance(plant, AbstractPlant) and plant.n_position >= 1):
+            raise TypeError(
+                "plant must be a limb: an AbstractPlant whose state leads with its positions "
+                f"(n_position >= 1), got {type(plant).__name__}"
+            )
         if plant.ny != 2:
             raise ValueError(
                 f"centre-out reaches need a planar task output (ny = 2), got ny = {plant.ny}"
             )
         q0 = np.asarray(q0, dtype=float)
-        check_shape("q0", q0, (plant.nq,))
+        check_shape("q0", q0, (plant.n_position,))
         check_finite("q0", q0)
         angles, radii = np.asarray(angles, dtype=float), np.asarray(radii, dtype=float)
         check_shape("angles", angles, (None,))
@@ -82,7 +90,7 @@ class CentreOut(eqx.Module):
 
     @classmethod
     def circle(
-        cls, plant: AbstractMechanicalPlant, q0, n: int, radius: float, movement_time: float
+        cls, plant: AbstractPlant, q0, n: int, radius: float, movement_time: float
     ) -> CentreOut:
         """`n` targets every 2 pi / n rad, from angle 0, on a circle of `radius` [m]
         around the start hand position."""
@@ -93,7 +101,7 @@ class CentreOut(eqx.Module):
     @classmethod
     def random(
         cls,
-        plant: AbstractMechanicalPlant,
+        plant: AbstractPlant,
         q0,
         count: int,
         radii: tuple[float, float],
@@ -120,7 +128,8 @@ class CentreOut(eqx.Module):
     @property
     def start_state(self) -> Array:
         """x0 = [q0, 0] (nx,): the plant at rest."""
-        return jnp.concatenate([jnp.asarray(self.q0, jnp.float64), jnp.zeros(self.plant.nq)])
+        rest = jnp.zeros(self.plant.nx - self.plant.n_position)
+        return jnp.concatenate([jnp.asarray(self.q0, jnp.float64), rest])
 
     @property
     def start(self) -> np.ndarray:

@@ -60,8 +60,13 @@ LADDER = 4
 #: Floating operations' round-off allowance of `rest_residual_bound`, in units of eps
 #: (a few dozen operations, each within one eps of its operands' scale).
 ROUND_OFF = 64
-#: Smallest batch of a sweep; also the batch of the manifold re-sampling.
+#: Smallest batch of a sweep.
 MIN_BATCH = 16
+#: Rows per call of the sweep's projection (at least this many, or a sixteenth of the
+#: batch) and manifold re-sampling (`_block`): a few percent of the rows drift at most
+#: steps, and re-sampling one costs hundreds of inverse kinematics.
+PROJECTION_ROWS = 64
+RESAMPLE_ROWS = 4
 
 
 #: Streams of a sweep (`_stream`): the trajectories are split into this many, each run
@@ -239,12 +244,6 @@ def _initial(controller: MultiReferential, starts: Array, targets: Array) -> Mul
     return jax.vmap(controller.init)(starts, targets)
 
 
-def _capacities(top: int) -> tuple[int, ...]:
-    """Rows served per step: 1, 16, 256, ... below top, and top."""
-    sizes = [c for c in (LADDER**k for k in range(8)) if c < top]
-    return tuple(sizes + [top])
-
-
 def _select(rows, new, old):
     """The batch `new` on the rows flagged (batch,) and `old` elsewhere."""
     return jax.tree.map(
@@ -252,29 +251,29 @@ def _select(rows, new, old):
     )
 
 
-def _apply_some(fn, rows, need, capacity: int):
-    """`fn(rows)` -> (rows, flags) on up to `capacity` of the batch's rows (a pytree whose
-    leaves lead with the batch) flagged by `need` (the first ones), gathered into a
-    batch of `capacity`; returns (rows, served, flags) with served (batch,) bool the
-    rows it was applied to and flags (batch,) their flag (False elsewhere)."""
-    n = need.shape[0]
-    index = jnp.nonzero(need, size=capacity, fill_value=n)[0]
-    some = jax.tree.map(lambda leaf: leaf[jnp.minimum(index, n - 1)], rows)
-    new, flag = fn(some)
-    rows = jax.tree.map(lambda leaf, row: leaf.at[index].set(row, mode="drop"), rows, new)
-    served = jnp.zeros(n, bool).at[index].set(True, mode="drop")
-    return rows, served, jnp.zeros(n, bool).at[index].set(flag, mode="drop")
+def _apply_where_needed(fn, rows, need, size: int):
+    """`fn(rows)` -> (rows, flags) on every row of the batch (a pytree whose leaves lead
+    with the batch) flagged by `need`, `size` rows at a time: a while loop gathers the
+    next `size` flagged rows, applies fn and scatters the result back, as many times as
+    the flagged rows need (none: no call). Returns (rows, flags), flags (batch,) the
+    rows' flag (False where not flagged).
 
-
-def _apply_where_needed(fn, rows, need, capacities):
-    """`_apply_some` with the smallest of `capacities` that holds every flagged row (the
-    largest when none does), chosen at run time by `lax.switch`."""
+    One compiled fn of `size` rows serves every count of flagged rows, where a choice
+    among several gathered sizes (`lax.switch`) compiles fn once per size."""
     n = need.shape[0]
-    branches = [lambda r: (r, jnp.zeros(n, bool), jnp.zeros(n, bool))] + [
-        lambda r, c=c: _apply_some(fn, r, need, c) for c in capacities
-    ]
-    which = jnp.searchsorted(jnp.asarray((0,) + capacities), jnp.sum(need))
-    return lax.switch(jnp.minimum(which, len(capacities)), branches, rows)
+    order = jnp.nonzero(need, size=n + size, fill_value=n)[0]  # flagged rows first
+    count = jnp.sum(need)
+
+    def serve(carry):
+        start, rows, flags = carry
+        index = lax.dynamic_slice(order, (start,), (size,))
+        new, flag = fn(jax.tree.map(lambda leaf: leaf[jnp.minimum(index, n - 1)], rows))
+        rows = jax.tree.map(lambda leaf, row: leaf.at[index].set(row, mode="drop"), rows, new)
+        return start + size, rows, flags.at[index].set(flag, mode="drop")
+
+    carry = (jnp.zeros((), order.dtype), rows, jnp.zeros(n, bool))
+    _, rows, flags = lax.while_loop(lambda c: c[0] < count, serve, carry)
+    return rows, flags
 
 
 def _per_row(fn):
@@ -306,7 +305,8 @@ def _block(controller, kinematics: EntryKinematics, states, tol, max_steps, bloc
     `project` (entry form) and `resample` (vmapped, batch-first) run on the rows they
     move, gathered, and recompute them there."""
     n = states.steps.shape[0]
-    projections, samplings = _capacities(n), _capacities(max(n // 4, 1))
+    projections = min(n, max(PROJECTION_ROWS, n // 16))
+    samplings = min(n, RESAMPLE_ROWS)
 
     def distance(output, x_target):
         return jnp.sqrt(sum((y - x) ** 2 for y, x in zip(output, x_target, strict=True)))
@@ -335,13 +335,12 @@ def _block(controller, kinematics: EntryKinematics, states, tol, max_steps, bloc
         target = target_kinematics(states.theta_target)
         drift = distance(target[0], states.x_target)
         off = running & (drift > controller.drift_tol)
-        # Every flagged row is projected (the top capacity is the batch); `need` marks
-        # those still off the manifold (the others were within drift_tol already).
-        projected, _, need = _apply_where_needed(project, (fresh, target), off, projections)
-        (retargeted, target), served, _ = _apply_where_needed(resample, projected, need, samplings)
+        # `need` marks the projected rows still off the manifold.
+        projected, need = _apply_where_needed(project, (fresh, target), off, projections)
+        (retargeted, target), _ = _apply_where_needed(resample, projected, need, samplings)
         # retarget moves theta_T only: the error is the one of the states' theta.
         done = done | (distance(own[0], states.x_target) < tol)
-        move = ~done & running & (served | ~need)  # the others wait for a re-sampling slot
+        move = ~done & running
         zeros = [jnp.zeros_like(x) for x in states.x_target]
         new = batch_last.advance(
             controller, kinematics, retargeted, retargeted.x_target, zeros, own, target
@@ -454,11 +453,9 @@ def _stream(controller, states, tol, max_steps, block, chunk) -> ConvergenceResu
     (hundreds of inverse kinematics, by far the dearest part of a step). A block
     (`_block`, `advance` in entry form) instead tests the drift of every trajectory
     (with the K(theta_T) that its `advance` uses), calls `project` on the rows that
-    drifted and `resample` on those still drifted, each on a gathered subset of the
-    batch (the smallest capacity of `_capacities` that holds them, chosen by a
-    batch-level `lax.switch`; re-sampling at most a quarter of the
-    batch per step: rows beyond it wait a step, without advancing). Each trajectory
-    thus goes through `step`'s sequence, whatever rows share its batch. (Re-sampling
+    drifted and `resample` on those still drifted, each on the gathered rows
+    (`_apply_where_needed`: PROJECTION_ROWS and RESAMPLE_ROWS at a time). Each
+    trajectory thus goes through `step`'s sequence, whatever rows share its batch. (Re-sampling
     only once per block of steps instead lets theta_T stay off the manifold for up to
     a block, and turns some reaches that `step` completes into failures.)
     """

@@ -378,12 +378,15 @@ class HBFig7(Experiment):
     # ------------------------------------------------------------------ output
 
     def tables(self, result: Result) -> dict[str, Table]:
-        """Failure ratio per gamma and variant (Fig. 7)."""
-        table: Table = {}
-        for variant in VARIANTS:
-            gammas, ratio = self._curve(result, variant)
-            table.setdefault("gamma", gammas)
-            table[f"failure ratio, {VARIANT_LABELS[variant]}"] = ratio
+        """Failure ratio per gamma and variant (Fig. 7); NaN where a variant's grid (coarser
+        below full size, `sizes`) has no run at that gamma."""
+        curves = {variant: self._curve(result, variant) for variant in VARIANTS}
+        grid = np.unique(np.concatenate([gammas for gammas, _ in curves.values()]))
+        table: Table = {"gamma": grid}
+        for variant, (gammas, ratio) in curves.items():
+            column = np.full(grid.shape, np.nan)
+            column[np.searchsorted(grid, gammas)] = ratio
+            table[f"failure ratio, {VARIANT_LABELS[variant]}"] = column
         return {"failure ratio (Fig. 7)": table}
 
     def plot(self, result: Result, folder: Path) -> list[Path]:
