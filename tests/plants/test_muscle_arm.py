@@ -209,3 +209,20 @@ def test_registered_with_unit_control_bounds():
         ARM.output(ARM.start_state()),
         [0.3 / np.sqrt(2) - 0.33 / np.sqrt(2), 0.3 / np.sqrt(2) + 0.33 / np.sqrt(2)],
     )
+
+
+def test_hand_state_is_the_closed_form_hand_position_and_velocity():
+    """[p; p'] with p' = J(q) q', J the closed-form Jacobian of the two links."""
+    rng = np.random.default_rng(4)
+    l1, l2 = float(ARM.params.l1), float(ARM.params.l2)
+    for _ in range(5):
+        x = np.concatenate([rng.uniform(0, np.pi, 2), rng.normal(size=2), rng.uniform(0, 1, 6)])
+        q1, q12 = x[0], x[0] + x[1]
+        J = np.array(
+            [
+                [-l1 * np.sin(q1) - l2 * np.sin(q12), -l2 * np.sin(q12)],
+                [l1 * np.cos(q1) + l2 * np.cos(q12), l2 * np.cos(q12)],
+            ]
+        )
+        expected = np.concatenate([np.asarray(ARM.output(jnp.asarray(x))), J @ x[2:4]])
+        np.testing.assert_allclose(ARM.hand_state(jnp.asarray(x)), expected, rtol=0, atol=1e-14)

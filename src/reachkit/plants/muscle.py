@@ -28,6 +28,7 @@ origin. Angles: q1 the shoulder's from +x, q2 the elbow's relative to the upper 
 from __future__ import annotations
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import Array
@@ -329,6 +330,14 @@ class MuscleArm(AbstractPlant):
         return jnp.array(
             [l1 * jnp.cos(q1) + l2 * jnp.cos(q12), l1 * jnp.sin(q1) + l2 * jnp.sin(q12)]
         )
+
+    def hand_state(self, x: Array) -> Array:
+        """[p; p'] (4,): the hand position [m] and velocity J(q) q' [m/s], the task
+        parameters y = [p; p'] of Todorov-Li-Pan 5.2."""
+        position, velocity = jax.jvp(
+            lambda q: self.output(jnp.concatenate([q, x[2:]])), (x[:2],), (x[2:4],)
+        )
+        return jnp.concatenate([position, velocity])
 
     def output_reach(self) -> float:
         return float(self.params.l1 + self.params.l2)

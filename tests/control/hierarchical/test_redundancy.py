@@ -164,3 +164,86 @@ def test_weights_are_checked_by_the_controller(weights):
         HierarchicalLowLevel(
             arm, lambda x: x, point_mass_dynamics(2), np.eye(2), solver="mixed", weights=weights
         )
+
+
+def _lsq_reference(X, c, W, lam, lower, upper):
+    """Eq. (15) with bounds as SciPy's bounded least squares: lam |X u - c|^2 +
+    1/2 u^T W u = |A u - b|^2 with A = [sqrt(lam) X; L^T / sqrt(2)], W = L L^T."""
+    from scipy.optimize import lsq_linear
+
+    L = np.linalg.cholesky(W)
+    A = np.vstack([np.sqrt(lam) * X, L.T / np.sqrt(2)])
+    b = np.concatenate([np.sqrt(lam) * c, np.zeros(W.shape[0])])
+    return lsq_linear(A, b, bounds=(lower, upper), tol=1e-15, lsmr_tol="auto").x
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**31), nc=st.integers(1, 3), scale=st.floats(0.1, 10.0))
+def test_mixed_cost_qp_is_scipys_bounded_least_squares(seed, nc, scale):
+    """`mixed_cost_qp` on random problems, commands inside and outside what the box can
+    meet, against SciPy's `lsq_linear` on the same cost: equal to the round-off of
+    the Hessian's solve (cond(W + 2 lam X^T X) eps), and never outside the box."""
+    from reachkit.control.hierarchical.redundancy import mixed_cost_qp
+
+    X, W, c, _ = problem(seed, nc, 6)
+    c = scale * c
+    lam = 1e2
+    lower, upper = np.zeros(6), np.ones(6)
+    u, free = mixed_cost_qp(X, c, W, lam, None, lower, upper)
+    u = np.asarray(u)
+    assert np.all((u >= 0) & (u <= 1))
+    reference = _lsq_reference(X, c, W, lam, lower, upper)
+    hessian = W + 2 * lam * X.T @ X
+    allowance = 1e3 * EPS * np.linalg.cond(hessian) * max(1.0, np.abs(reference).max())
+    np.testing.assert_allclose(u, reference, rtol=0, atol=max(allowance, 1e-9))
+    # free: exactly the controls strictly inside the box (at this problem's solution)
+    inside = (reference > 1e-9) & (reference < 1 - 1e-9)
+    assert np.all(np.asarray(free)[inside])
+
+
+def test_mixed_cost_qp_meets_a_feasible_equality_as_lambda_grows():
+    """Where the box can meet X u = c, the residual falls like 1 / lambda (eq. 15 tends
+    to eq. 7's QP) and u tends to `box_qp_with_equality`'s solution."""
+    from reachkit.control.hierarchical import box_qp_with_equality
+    from reachkit.control.hierarchical.redundancy import mixed_cost_qp
+
+    X, W, _, _ = problem(3, 2, 6)
+    c = X @ np.full(6, 0.3)  # met by u = 0.3, inside the box
+    lower, upper = np.zeros(6), np.ones(6)
+    exact = np.asarray(box_qp_with_equality(W, np.zeros(6), X, c, lower, upper).u)
+    residuals = []
+    for lam in (1e2, 1e4, 1e6):
+        u, _ = mixed_cost_qp(X, c, W, lam, None, lower, upper)
+        residuals.append(np.linalg.norm(X @ np.asarray(u) - c))
+        gap = np.abs(np.asarray(u) - exact).max()
+        assert gap <= 10 * np.linalg.norm(W, 2) / (lam * np.linalg.svd(X)[1][-1] ** 2)
+    assert residuals[1] < 2e-2 * residuals[0] and residuals[2] < 2e-2 * residuals[1]
+
+
+def test_mixed_cost_qp_derivative_is_the_faces_solve():
+    """d u / d c on a fixed active set is the face's linear map W_ff^-1 2 lam X_f^T
+    (the clamped controls do not move), by forward-mode autodiff through the solver."""
+    from reachkit.control.hierarchical.redundancy import mixed_cost_qp
+
+    X, W, c, _ = problem(5, 2, 6)
+    lam = 10.0
+    lower, upper = np.zeros(6), np.ones(6)
+    u, free = mixed_cost_qp(X, c, W, lam, None, lower, upper)
+    free = np.asarray(free)
+    assert 0 < free.sum() < 6  # some clamped, some free: a face of the box
+    jac = np.asarray(jax.jacfwd(lambda c: mixed_cost_qp(X, c, W, lam, None, lower, upper)[0])(c))
+    hessian = W + 2 * lam * X.T @ X
+    expected = np.zeros((6, 2))
+    f = np.flatnonzero(free)
+    expected[f] = np.linalg.solve(hessian[np.ix_(f, f)], 2 * lam * X[:, f].T)
+    np.testing.assert_allclose(jac, expected, rtol=0, atol=1e3 * EPS * np.linalg.cond(hessian))
+
+
+def test_mixed_cost_qp_warm_start_gives_the_cold_solution():
+    from reachkit.control.hierarchical.redundancy import mixed_cost_qp
+
+    X, W, c, _ = problem(7, 2, 6)
+    lower, upper = np.zeros(6), np.ones(6)
+    cold, _ = mixed_cost_qp(X, c, W, 10.0, None, lower, upper)
+    warm, _ = mixed_cost_qp(X, c, W, 10.0, None, lower, upper, np.full(6, 0.7))
+    np.testing.assert_allclose(warm, cold, rtol=0, atol=1e-12)

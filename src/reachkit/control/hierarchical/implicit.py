@@ -116,6 +116,22 @@ class LowLevelCost(AbstractCost):
     def running(self, x: Array, u: Array, k: Array) -> Array:
         return self.cost.running(x, self.low_level.control(u, x), k)
 
+    def derivatives(self, x: Array, u: Array, k: Array) -> tuple[Array, ...]:
+        """The derivatives in (x, v) of l(x, u(v, x), k) by the chain rule through the
+        first derivatives of u(v, x), Gauss-Newton: the term l_u d^2u is dropped, as the
+        backward pass drops the dynamics' second derivatives (iLQG); the gradient is
+        exact, so iLQG's fixed points are the same. For a QP low level with predictive
+        dynamics it avoids differentiating the prediction and the QP twice."""
+        v = u
+        control = self.low_level.control
+        u = control(v, x)
+        u_x, u_v = jax.jacfwd(control, argnums=(1, 0))(v, x)
+        g_x, g_u = jax.grad(self.cost.running, argnums=(0, 1))(x, u, k)
+        (h_xx, h_xu), (_, h_uu) = jax.hessian(self.cost.running, argnums=(0, 1))(x, u, k)
+        l_xx = h_xx + h_xu @ u_x + u_x.T @ h_xu.T + u_x.T @ h_uu @ u_x
+        l_xv = h_xu @ u_v + u_x.T @ h_uu @ u_v
+        return g_x + u_x.T @ g_u, u_v.T @ g_u, l_xx, l_xv, u_v.T @ h_uu @ u_v
+
     def final(self, x: Array) -> Array:
         return self.cost.final(x)
 

@@ -32,10 +32,10 @@ from ...plants._plant import AbstractPlant
 from ..compose.hierarchy import AbstractLowLevel
 from .compatibility import METHODS, predictive_dynamics
 from .qp import QPSolution, box_qp_with_equality
-from .redundancy import least_cost_control, mixed_cost_control, potential_control
+from .redundancy import least_cost_control, mixed_cost_control, mixed_cost_qp, potential_control
 
 #: The low level's ways of solving eq. (7) (`HierarchicalLowLevel.solver`).
-SOLVERS = ("constrained", "stacked", "mixed", "qp")
+SOLVERS = ("constrained", "stacked", "mixed", "qp", "mixed_qp")
 
 
 class AbstractHighLevelDynamics(eqx.Module):
@@ -147,7 +147,10 @@ class HierarchicalLowLevel(AbstractLowLevel):
     (lambda_1, lambda_2), the plant's control bounds as c(u)) or "qp" (eq. 7 with the
     plant's bounds as inequality constraints, `box_qp_with_equality`; in a cascade the
     low level then keeps the last active set and warm-starts the next step's QP from
-    it, as section 3.1 suggests).
+    it, as section 3.1 suggests) or "mixed_qp" (eq. 15 with lambda_1 = weights[0] and
+    the plant's bounds as constraints, `mixed_cost_qp`: a box QP defined for every
+    command, eq. (7)'s QP where the bounds can meet it; in a cascade it warm-starts
+    from the last step's u).
     """
 
     plant: AbstractPlant
@@ -242,10 +245,19 @@ class HierarchicalLowLevel(AbstractLowLevel):
             at_upper=at_upper,
         )
 
+    def mixed_qp(self, v: Array, x: Array, warm: Array | None = None) -> Array:
+        """u of the "mixed_qp" solver (`mixed_cost_qp`) from the warm start `warm`."""
+        X, c = self.constraint(v, x)
+        plant = self.plant
+        d = self._linear_term(x)
+        return mixed_cost_qp(X, c, self.R, self.weights[0], d, plant.u_min, plant.u_max, warm)[0]
+
     def control(self, v: Array, x: Array) -> Array:
         """u(v, x) (nu,) for the command v (nv,) at the plant state x (nx,)."""
         if self.solver == "qp":
             return self.qp(v, x).u
+        if self.solver == "mixed_qp":
+            return self.mixed_qp(v, x)
         X, c = self.constraint(v, x)
         d = self._linear_term(x)
         if self.solver == "mixed":
@@ -256,15 +268,22 @@ class HierarchicalLowLevel(AbstractLowLevel):
             return potential_control(X, self.R, c, jnp.zeros(self.plant.nu) if d is None else d)
         return least_cost_control(X, self.R, c, d)
 
-    def init(self, x0: Array, task) -> tuple[Array, Array] | None:
-        """None, or for the "qp" solver the empty active set (at_lower, at_upper)."""
+    def init(self, x0: Array, task):
+        """None; for the "qp" solver the empty active set (at_lower, at_upper), for
+        "mixed_qp" the warm start u = 0."""
+        if self.solver == "mixed_qp":
+            return jnp.zeros(self.plant.nu)
         if self.solver != "qp":
             return None
         empty = jnp.zeros(self.plant.nu, bool)
         return empty, empty
 
     def track(self, state, x: Array, t: Array, reference: Array):
-        """u(reference, x); the "qp" solver warm-starts from the last step's active set."""
+        """u(reference, x); the "qp" solver warm-starts from the last step's active set,
+        "mixed_qp" from the last step's u."""
+        if self.solver == "mixed_qp":
+            u = self.mixed_qp(reference, x, state)
+            return u, u
         if self.solver != "qp":
             return self.control(reference, x), state
         solution = self.qp(reference, x, state)

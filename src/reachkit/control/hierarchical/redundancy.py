@@ -10,7 +10,9 @@ least-cost control u with X u = c, X = H B (nc, nu), c the commanded change of y
   from the range-space optimality conditions, for a rank-deficient X as well;
 - eq. (15): the unconstrained mixed cost lambda_1 |c - X u|^2 + lambda_2 c(u) + r(u)
   for a rank-deficient X or a command the bounds cannot meet, with c(u) the squared
-  distance to the box [u_min, u_max] (0 inside it).
+  distance to the box [u_min, u_max] (0 inside it); `mixed_cost_qp` keeps the box
+  as a constraint instead (a box QP, the QP of section 3.1 with the equality
+  absorbed), which never leaves it and is defined for every command.
 
 All are pure, jittable and vmappable. X must have full row rank for (10) and
 `potential_control`; `least_cost_control` also takes a rank-deficient X with c in its
@@ -25,6 +27,8 @@ import optimistix as optx
 from jax import Array
 
 from ..._linalg import cholesky_lower, cholesky_solve, lu_solve, semidefinite_solve, spd_solve
+from ..optimal.box_qp import _masked_hessian, free_solve
+from ..optimal.box_qp import box_qp as _box_qp
 
 #: Newton's stopping tolerances for the mixed cost with bounds (its gradient is piecewise
 #: linear, so Newton ends exactly once the set of violated bounds is found).
@@ -131,3 +135,36 @@ def mixed_cost_control(X, c, R, weights, d=None, lower=None, upper=None) -> Arra
         stationarity, solver, unbounded, max_steps=MIXED_MAX_STEPS, throw=False
     )
     return solution.value
+
+
+def mixed_cost_qp(X, c, R, weight, d=None, lower=None, upper=None, warm=None):
+    """The minimizer u (nu,) of eq. (15) with the bounds as constraints:
+
+        minimize lambda_1 |c - X u|^2 + 1/2 u^T R u + d^T u   s.t.  lower <= u <= upper,
+
+    a box QP with Hessian R + 2 lambda_1 X^T X and linear term d - 2 lambda_1 X^T c,
+    solved by projected Newton (`reachkit.control.optimal.box_qp`) from `warm` (the
+    last step's u; default 0). Where the bounds can meet X u = c it is eq. (7)'s QP to
+    O(|R| / (lambda_1 |X|^2)); where they cannot, the command's best approximation in
+    the box. weight = lambda_1 > 0; X (nc, nu) of any rank; lower, upper (nu,) with
+    -inf, +inf allowed (default unbounded). Returns (u, free), free (nu,) the controls
+    not clamped at a bound. u is re-solved on the final free set, so that its
+    derivatives are those of the face's linear system (exact for a fixed active set).
+    """
+    X, c, R = (jnp.asarray(a, jnp.float64) for a in (X, c, R))
+    n = X.shape[1]
+    d = jnp.zeros(n) if d is None else jnp.asarray(d, jnp.float64)
+    lower = jnp.full(n, -jnp.inf) if lower is None else jnp.asarray(lower, jnp.float64)
+    upper = jnp.full(n, jnp.inf) if upper is None else jnp.asarray(upper, jnp.float64)
+    hessian = R + 2 * weight * X.T @ X
+    linear = d - 2 * weight * X.T @ c
+    # The active set only: derivatives come from the face's solve below, not through the
+    # solver's iterations.
+    stop = jax.lax.stop_gradient
+    warm = None if warm is None else stop(warm)
+    solution = _box_qp(stop(hessian), stop(linear), lower, upper, warm)
+    free = solution.free
+    clamped = jnp.where(free, 0.0, solution.x)
+    chol = cholesky_lower(_masked_hessian(hessian, free))
+    u = -free_solve(chol, free, linear + hessian @ clamped)
+    return jnp.where(free, u, clamped), free

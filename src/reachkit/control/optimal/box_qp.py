@@ -28,6 +28,7 @@ from __future__ import annotations
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import Array
 
 from ..._linalg import cholesky_lower, cholesky_solve
@@ -113,7 +114,7 @@ def box_qp(
         check_shape(name, value, shape)
     check_finite("H", H)
     check_finite("g", g)
-    if is_concrete(lower, upper) and bool(jnp.any(lower > upper)):
+    if is_concrete(lower, upper) and np.any(np.asarray(lower) > np.asarray(upper)):
         raise ValueError(f"lower must be <= upper, got lower {lower} and upper {upper}")
     x = jnp.clip(jnp.zeros(n) if x0 is None else x0, lower, upper)
 

@@ -94,6 +94,14 @@ class AbstractCost(eqx.Module):
     @abc.abstractmethod
     def final(self, x: Array) -> Array: ...
 
+    def derivatives(self, x: Array, u: Array, k: Array) -> tuple[Array, ...]:
+        """(l_x, l_u, l_xx, l_xu, l_uu) of the running cost at one knot, the terms of the
+        backward pass: by autodiff here; a subclass may give an approximation (e.g.
+        Gauss-Newton, `LowLevelCost`)."""
+        l_x, l_u = jax.grad(self.running, argnums=(0, 1))(x, u, k)
+        (l_xx, l_xu), (_, l_uu) = jax.hessian(self.running, argnums=(0, 1))(x, u, k)
+        return l_x, l_u, l_xx, l_xu, l_uu
+
     def total(self, states: Array, controls: Array) -> Array:
         """J = sum_k l(x_k, u_k, k) + l_f(x_N) of a trajectory: states (N+1, nx), controls
         (N, nu) (e.g. a simulated trial, where `rollout` gives the open-loop one)."""
@@ -252,8 +260,7 @@ def _linearize(plant, cost, x, u, dt, integrator):
     step = lambda x, u: plant_step(plant, x, u, dt, integrator)  # noqa: E731
     fx, fu = jax.vmap(jax.jacfwd(step, argnums=(0, 1)))(x[:-1], u)
     knots = jnp.arange(u.shape[0])
-    l_x, l_u = jax.vmap(jax.grad(cost.running, argnums=(0, 1)))(x[:-1], u, knots)
-    (l_xx, l_xu), (_, l_uu) = jax.vmap(jax.hessian(cost.running, argnums=(0, 1)))(x[:-1], u, knots)
+    l_x, l_u, l_xx, l_xu, l_uu = jax.vmap(cost.derivatives)(x[:-1], u, knots)
     final = (jax.grad(cost.final)(x[-1]), jax.hessian(cost.final)(x[-1]))
     return (fx, fu, l_x, l_u, l_xx, jnp.swapaxes(l_xu, 1, 2), l_uu), final
 
