@@ -191,3 +191,23 @@ def test_hierarchical_rows_and_report():
     text = console.file.getvalue()
     assert "tlp-fig4 evaluation" in text and "Panda" in text and "nan" not in text.lower()
     assert "Small solves" in text
+
+
+@pytest.mark.slow
+def test_muscle_rows_and_report():
+    """The quick rows (2 reaches, 50 low-level steps) are positive, the reaches
+    converge, and the report prints both tables with the goal's verdict."""
+    from rich.console import Console
+
+    from reachkit.benchmarks import muscle
+
+    rows = muscle.measure(quick=True)
+    assert rows.reach.targets == 2 and rows.reach.converged == 2
+    assert min(rows.reach.seconds, rows.reach.per_iteration, rows.reach.iterations) > 0
+    assert [s.controller for s in rows.steps] == list(muscle.HIERARCHIES)
+    assert all(min(s.low_level, s.qp, s.proxsuite) > 0 for s in rows.steps)
+    console = Console(file=io.StringIO(), width=200)
+    muscle.report(rows, console)
+    text = console.file.getvalue()
+    assert "six-muscle arm" in text and "Goal: under 2 s per target" in text
+    assert "nan" not in text.lower()

@@ -10,7 +10,7 @@ from rich.table import Table
 
 import reachkit  # noqa: F401  (float64)
 
-from . import composition, dynamics, hierarchical, ilqg, lqr, multiref, primitives, trig
+from . import composition, dynamics, hierarchical, ilqg, lqr, multiref, muscle, primitives, trig
 
 
 def _us(seconds: float) -> str:
@@ -270,4 +270,5 @@ def main(argv: list[str] | None = None) -> int:
     lqr.report(lqr.measure(quick=args.quick), console)
     ilqg.report(ilqg.measure(quick=args.quick), console)
     hierarchical.report(hierarchical.measure(quick=args.quick), console)
+    muscle.report(muscle.measure(quick=args.quick), console)
     return 0

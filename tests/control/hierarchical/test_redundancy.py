@@ -247,3 +247,17 @@ def test_mixed_cost_qp_warm_start_gives_the_cold_solution():
     cold, _ = mixed_cost_qp(X, c, W, 10.0, None, lower, upper)
     warm, _ = mixed_cost_qp(X, c, W, 10.0, None, lower, upper, np.full(6, 0.7))
     np.testing.assert_allclose(warm, cold, rtol=0, atol=1e-12)
+
+
+def test_mixed_cost_qp_row_weight_zero_drops_the_row():
+    """Per-row weights: weight 0 removes a row of eq. (7), a common weight scales all."""
+    from reachkit.control.hierarchical.redundancy import mixed_cost_qp
+
+    X, W, c, _ = problem(11, 2, 6)
+    box = (np.zeros(6), np.ones(6))
+    dropped, _ = mixed_cost_qp(X, c, W, np.array([30.0, 0.0]), None, *box)
+    alone, _ = mixed_cost_qp(X[:1], c[:1], W, 30.0, None, *box)
+    np.testing.assert_allclose(dropped, alone, rtol=0, atol=1e-12)
+    shared, _ = mixed_cost_qp(X, c, W, 30.0, None, *box)
+    rows, _ = mixed_cost_qp(X, c, W, np.array([30.0, 30.0]), None, *box)
+    np.testing.assert_allclose(rows, shared, rtol=0, atol=1e-12)

@@ -27,7 +27,12 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
-from ..._validate import check_finite, check_shape, check_symmetric_positive_definite
+from ..._validate import (
+    check_finite,
+    check_shape,
+    check_symmetric_positive_definite,
+    is_concrete,
+)
 from ...plants._plant import AbstractPlant
 from ..compose.hierarchy import AbstractLowLevel
 from .compatibility import METHODS, predictive_dynamics
@@ -147,10 +152,12 @@ class HierarchicalLowLevel(AbstractLowLevel):
     (lambda_1, lambda_2), the plant's control bounds as c(u)) or "qp" (eq. 7 with the
     plant's bounds as inequality constraints, `box_qp_with_equality`; in a cascade the
     low level then keeps the last active set and warm-starts the next step's QP from
-    it, as section 3.1 suggests) or "mixed_qp" (eq. 15 with lambda_1 = weights[0] and
-    the plant's bounds as constraints, `mixed_cost_qp`: a box QP defined for every
-    command, eq. (7)'s QP where the bounds can meet it; in a cascade it warm-starts
-    from the last step's u).
+    it, as section 3.1 suggests) or "mixed_qp" (eq. 15 with lambda_1 = weights[0], or
+    `row_weights` (ny,) one per row of eq. 7, and the plant's bounds as constraints,
+    `mixed_cost_qp`: a box QP defined for every command, eq. (7)'s QP where the
+    bounds can meet it; in a cascade it warm-starts from the last step's u). Row
+    weights are data, not static: low levels that differ only in them (and in R, the
+    dynamics' arrays) share compiled code.
     """
 
     plant: AbstractPlant
@@ -163,6 +170,7 @@ class HierarchicalLowLevel(AbstractLowLevel):
     implicit: bool = eqx.field(static=True, default=False)
     solver: str = eqx.field(static=True, default="constrained")
     weights: tuple[float, float] = eqx.field(static=True, default=(1e6, 1e6))
+    row_weights: Array | None = None
 
     def __check_init__(self):
         if not isinstance(self.plant, AbstractPlant):
@@ -194,6 +202,10 @@ class HierarchicalLowLevel(AbstractLowLevel):
             raise ValueError(f"solver must be one of {SOLVERS}, got {self.solver!r}")
         if not (len(self.weights) == 2 and self.weights[0] > 0 and self.weights[1] >= 0):
             raise ValueError(f"weights must be (lambda_1 > 0, lambda_2 >= 0), got {self.weights!r}")
+        if self.row_weights is not None:
+            check_shape("row_weights", self.row_weights, (self.dynamics.ny,))
+            if is_concrete(self.row_weights) and not np.all(np.asarray(self.row_weights) >= 0):
+                raise ValueError(f"row_weights must be >= 0, got {self.row_weights!r}")
 
     @property
     def nv(self) -> int:
@@ -250,7 +262,8 @@ class HierarchicalLowLevel(AbstractLowLevel):
         X, c = self.constraint(v, x)
         plant = self.plant
         d = self._linear_term(x)
-        return mixed_cost_qp(X, c, self.R, self.weights[0], d, plant.u_min, plant.u_max, warm)[0]
+        weight = self.weights[0] if self.row_weights is None else self.row_weights
+        return mixed_cost_qp(X, c, self.R, weight, d, plant.u_min, plant.u_max, warm)[0]
 
     def control(self, v: Array, x: Array) -> Array:
         """u(v, x) (nu,) for the command v (nv,) at the plant state x (nx,)."""

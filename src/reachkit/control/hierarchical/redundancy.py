@@ -140,13 +140,15 @@ def mixed_cost_control(X, c, R, weights, d=None, lower=None, upper=None) -> Arra
 def mixed_cost_qp(X, c, R, weight, d=None, lower=None, upper=None, warm=None):
     """The minimizer u (nu,) of eq. (15) with the bounds as constraints:
 
-        minimize lambda_1 |c - X u|^2 + 1/2 u^T R u + d^T u   s.t.  lower <= u <= upper,
+        minimize (c - X u)^T Lambda (c - X u) + 1/2 u^T R u + d^T u   s.t.  lower <= u <= upper,
 
-    a box QP with Hessian R + 2 lambda_1 X^T X and linear term d - 2 lambda_1 X^T c,
+    Lambda = diag(weight), a box QP with Hessian R + 2 X^T Lambda X and linear term
+    d - 2 X^T Lambda c,
     solved by projected Newton (`reachkit.control.optimal.box_qp`) from `warm` (the
     last step's u; default 0). Where the bounds can meet X u = c it is eq. (7)'s QP to
     O(|R| / (lambda_1 |X|^2)); where they cannot, the command's best approximation in
-    the box. weight = lambda_1 > 0; X (nc, nu) of any rank; lower, upper (nu,) with
+    the box. weight: lambda_1 > 0, one for every row of X or (nc,) one per row (>= 0: a
+    row of weight 0 is dropped); X (nc, nu) of any rank; lower, upper (nu,) with
     -inf, +inf allowed (default unbounded). Returns (u, free), free (nu,) the controls
     not clamped at a bound. u is re-solved on the final free set, so that its
     derivatives are those of the face's linear system (exact for a fixed active set).
@@ -156,8 +158,9 @@ def mixed_cost_qp(X, c, R, weight, d=None, lower=None, upper=None, warm=None):
     d = jnp.zeros(n) if d is None else jnp.asarray(d, jnp.float64)
     lower = jnp.full(n, -jnp.inf) if lower is None else jnp.asarray(lower, jnp.float64)
     upper = jnp.full(n, jnp.inf) if upper is None else jnp.asarray(upper, jnp.float64)
-    hessian = R + 2 * weight * X.T @ X
-    linear = d - 2 * weight * X.T @ c
+    weighted = jnp.broadcast_to(jnp.asarray(weight, jnp.float64), c.shape)[:, None] * X
+    hessian = R + 2 * X.T @ weighted
+    linear = d - 2 * weighted.T @ c
     # The active set only: derivatives come from the face's solve below, not through the
     # solver's iterations.
     stop = jax.lax.stop_gradient

@@ -1,0 +1,124 @@
+"""The parts of tlp-fig6 (Todorov-Li-Pan 5.2) that hold without running it: iLQG on the
+muscle arm meets the box-constrained optimality conditions, the y = p low level written
+on [p; p'] is the one on p, and the measures on closed-form inputs."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from reachkit import plants
+from reachkit.control.hierarchical import HierarchicalLowLevel, velocity_command_dynamics
+from reachkit.control.optimal import ILQGOptions
+from reachkit.control.optimal.ilqg import CONVERGED, rollout
+from reachkit.experiments.todorov_li_pan.tlp_fig6 import (
+    DT,
+    PREDICTION,
+    PREDICTION_SUBSTEPS,
+    R_SCALE,
+    brake_fraction,
+    effort,
+    low_level,
+    map_similarity,
+    optimum,
+    reach_cost,
+    reaches,
+    start_state,
+)
+
+ARM = plants.get("muscle_arm")
+
+
+def test_effort_is_proportional_to_pcsa():
+    R = np.asarray(effort(ARM, 2e-4))
+    pcsa = np.asarray(ARM.params.pcsa)
+    np.testing.assert_allclose(np.diag(R), 2e-4 * pcsa / pcsa.mean(), rtol=1e-15)
+    np.testing.assert_array_equal(R - np.diag(np.diag(R)), 0.0)
+
+
+def test_ilqg_reach_meets_the_box_constrained_optimality_conditions():
+    """One reach of eq. (60): u in [0, 1] exactly; the shooting gradient of the cost
+    vanishes on the free controls (to the level sqrt(tol) of its largest entry, for a
+    relative cost change tol at convergence) and points outward on the clamped ones;
+    the cost fell from the u = 0.1 start."""
+    x0 = start_state(ARM)
+    target = jnp.asarray(reaches(ARM, 1).targets)
+    R = effort(ARM, R_SCALE)
+    tol = 1e-10
+    solution = jax.tree.map(
+        lambda leaf: leaf[0],
+        optimum(ARM, x0, target, R, noise=0.0, options=ILQGOptions(400, tolerance=tol)),
+    )
+    assert int(solution.status) == CONVERGED
+    u, free = np.asarray(solution.u), np.asarray(solution.free)
+    assert u.min() >= 0.0 and u.max() <= 1.0
+    cost = reach_cost(ARM, target[0], R)
+    grad = np.asarray(jax.grad(lambda u: rollout(ARM, cost, x0, u, DT)[1])(solution.u))
+    assert np.abs(grad[free]).max() <= 1e2 * np.sqrt(tol) * np.abs(grad).max()
+    at_lower, at_upper = u <= 0.0, u >= 1.0
+    assert (~free).any() and np.all(at_lower[~free] | at_upper[~free])
+    assert np.all(grad[~free & at_lower] >= 0) and np.all(grad[~free & at_upper] <= 0)
+    costs = np.asarray(solution.costs)[: int(solution.n_costs)]
+    assert costs[-1] < 0.1 * costs[0] and np.all(np.diff(costs) <= 0)
+
+
+def test_y_equals_p_on_the_hand_state_is_the_low_level_on_p():
+    """Weight 0 on the p' rows of eq. (7) leaves the y = p problem: u(v, x) equal to the
+    low level with task map p and p' = v (to the QP's round-off)."""
+    R = effort(ARM, R_SCALE)
+    x0 = start_state(ARM)
+    on_state = low_level(ARM, R, "y = p", x0)
+    weight = float(on_state.row_weights[0])
+    on_p = HierarchicalLowLevel(
+        ARM, ARM.output, velocity_command_dynamics(2), R, prediction=PREDICTION,
+        method=PREDICTION_SUBSTEPS, implicit=True, solver="mixed_qp", weights=(weight, 0.0),
+    )  # fmt: skip
+    np.testing.assert_array_equal(on_state.row_weights[2:], 0.0)
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        x = x0.at[4:].set(rng.uniform(0.02, 0.5, 6)).at[2:4].set(rng.normal(size=2))
+        v = jnp.asarray(rng.normal(scale=0.3, size=2))
+        a, b = np.asarray(on_state.control(v, x)), np.asarray(on_p.control(v, x))
+        assert a.min() >= 0 and a.max() <= 1
+        # the same QP from task maps that round differently: its Hessian's condition
+        # number times eps, per unit of u
+        X = np.asarray(on_p.constraint(v, x)[0])
+        hessian = np.asarray(R) + 2 * weight * X.T @ X
+        allowance = 10 * np.linalg.cond(hessian) * np.finfo(float).eps * max(1.0, a.max())
+        np.testing.assert_allclose(a, b, rtol=0, atol=allowance)
+
+
+def test_the_two_hierarchies_command_different_rows():
+    """y = [p; p'] weights every row of eq. (7), y = p only the position rows."""
+    R, x0 = effort(ARM, R_SCALE), start_state(ARM)
+    both = np.asarray(low_level(ARM, R, "y = [p; p']", x0).row_weights)
+    position = np.asarray(low_level(ARM, R, "y = p", x0).row_weights)
+    assert np.all(both > 0) and np.all(position[:2] > 0) and np.all(position[2:] == 0)
+    with pytest.raises(ValueError, match="kind must be one of"):
+        low_level(ARM, R, "y = v", x0)
+
+
+def test_map_similarity_is_the_per_muscle_correlation():
+    rng = np.random.default_rng(1)
+    maps = rng.uniform(size=(4, 50, 6))
+    other = maps + 0.3 * rng.normal(size=maps.shape)
+    expected = [np.corrcoef(maps[..., k].ravel(), other[..., k].ravel())[0, 1] for k in range(6)]
+    np.testing.assert_allclose(map_similarity(maps, other), expected, rtol=1e-12)
+    np.testing.assert_allclose(map_similarity(maps, 2 * maps + 1), 1.0, rtol=1e-12)
+    np.testing.assert_allclose(map_similarity(maps, -maps), -1.0, rtol=1e-12)
+    constant = maps.copy()
+    constant[..., 3] = 0.5
+    assert np.isnan(map_similarity(constant, maps)[3])
+
+
+def test_brake_fraction_finds_the_burst_then_the_brake():
+    """EF bursts at 0.1 s, its antagonist EX at 0.3 s: a brake; swapped times: none."""
+    t = np.arange(500) * DT
+    controls = np.zeros((2, 500, 6))
+    controls[:, :, 0] = np.exp(-(((t - 0.1) / 0.03) ** 2))  # EF
+    controls[:, :, 1] = 0.5 * np.exp(-(((t - 0.3) / 0.03) ** 2))  # EX
+    assert brake_fraction(controls) == 1.0
+    controls[1, :, 1] = 0.5 * np.exp(-(((t - 0.05) / 0.03) ** 2))  # EX before EF
+    assert brake_fraction(controls) == 0.5
