@@ -581,9 +581,13 @@ class TLPFig6(Experiment):
 
         figure = Figure(figsize=(10, 11), layout="constrained")
         axes = figure.subplots(len(MUSCLES), len(CONTROLLERS), sharex=True, sharey=True)
-        angles = np.rad2deg(np.arctan2(*(targets - result["start"]).T[::-1]))
+        offsets = (targets - result["start"]).T
+        angles = np.rad2deg(np.mod(np.arctan2(offsets[1], offsets[0]), 2 * np.pi))
+        order = np.argsort(angles)  # columns by direction, whatever the targets' order
+        half = 180.0 / DIRECTIONS
+        extent = (angles[order[0]] - half, angles[order[-1]] + half, STEPS * DT, 0.0)
         for i, kind in enumerate(CONTROLLERS):
-            controls = result[f"{i}_controls"]
+            controls = result[f"{i}_controls"][order]
             for k, name in enumerate(MUSCLES):
                 axis = axes[k, i]
                 axis.imshow(
@@ -592,7 +596,8 @@ class TLPFig6(Experiment):
                     cmap="gray_r",
                     vmin=0.0,
                     vmax=1.0,
-                    extent=(angles.min(), angles.max(), STEPS * DT, 0.0),
+                    extent=extent,
+                    interpolation="nearest",
                 )
                 axis.set_title(f"{name}, {kind}", fontsize="small")
         for axis in axes[-1]:
