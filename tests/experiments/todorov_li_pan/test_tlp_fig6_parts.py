@@ -38,6 +38,7 @@ def test_effort_is_proportional_to_pcsa():
     np.testing.assert_array_equal(R - np.diag(np.diag(R)), 0.0)
 
 
+@pytest.mark.slow  # compiles iLQG on the muscle arm (over 10 s on the 2-core machine)
 def test_ilqg_reach_meets_the_box_constrained_optimality_conditions():
     """One reach of eq. (60): u in [0, 1] exactly; the shooting gradient of the cost
     vanishes on the free controls (to the level sqrt(tol) of its largest entry, for a
@@ -64,6 +65,7 @@ def test_ilqg_reach_meets_the_box_constrained_optimality_conditions():
     assert costs[-1] < 0.1 * costs[0] and np.all(np.diff(costs) <= 0)
 
 
+@pytest.mark.slow  # compiles two predictive low levels (over 10 s)
 def test_y_equals_p_on_the_hand_state_is_the_low_level_on_p():
     """Weight 0 on the p' rows of eq. (7) leaves the y = p problem: u(v, x) equal to the
     low level with task map p and p' = v (to the QP's round-off)."""
