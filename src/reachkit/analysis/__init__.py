@@ -6,7 +6,8 @@ convergence point, its Jacobian there) work on NumPy arrays. The convergence
 analysis of the multi-referential controller (`convergence`: batched reaches, failure
 classification, eq. (36) residuals) returns NumPy arrays.
 The structured-variability analyses (`variability`: uncontrolled manifold, Fig. 3
-path-resampled positional variance) work on batches of trials.
+path-resampled positional variance) work on batches of trials, and the measures of
+activation maps (`muscle_activity`) on NumPy arrays.
 """
 
 from .convergence import ConvergenceResult as ConvergenceResult
@@ -21,6 +22,8 @@ from .fields import pairwise_direction_change as pairwise_direction_change
 from .fields import primitive_field as primitive_field
 from .kinematics import jacobian_condition as jacobian_condition
 from .kinematics import joint_limit_margin as joint_limit_margin
+from .muscle_activity import brake_fraction as brake_fraction
+from .muscle_activity import map_similarity as map_similarity
 from .trajectory import VelocityProfile as VelocityProfile
 from .trajectory import control_energy as control_energy
 from .trajectory import endpoint_error as endpoint_error

@@ -31,12 +31,12 @@ from ..experiments.todorov_li_pan.tlp_fig6 import (
     HIERARCHIES,
     OPTIMAL_OPTIONS,
     R_SCALE,
-    effort,
     low_level,
     optimum,
     reaches,
     start_state,
 )
+from ..plants.muscle import effort
 
 REACH_GOAL = 2.0  # s per target
 
@@ -82,7 +82,7 @@ def reach_row(directions: int = 8, options: ILQGOptions = OPTIMAL_OPTIONS) -> Re
     )
 
 
-def _problems(arm, low, states, commands):
+def _problems(low, states, commands):
     """The QP data (X, c) of the low level at each state and command."""
     return jax.vmap(lambda x, v: low.constraint(v, x))(states, commands)
 
@@ -112,7 +112,7 @@ def step_rows(steps: int = 500, rounds: int = 3) -> list[StepRow]:
 
             return jax.lax.scan(one, jnp.zeros(6), (states, commands))[1]
 
-        X, c = _problems(arm, low, states, commands)
+        X, c = _problems(low, states, commands)
         weight = low.row_weights
 
         @jax.jit

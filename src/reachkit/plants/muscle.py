@@ -40,6 +40,8 @@ from ._plant import AbstractPlant, control_bounds
 MUSCLES = ("EF", "EX", "SF", "SX", "BF", "BX")
 #: The start posture of the seed's reaching task (q1, q2) [rad].
 START_POSTURE = (np.pi / 4, np.pi / 2)
+#: Antagonist of each muscle of MUSCLES: the flexor and extensor of the same group.
+ANTAGONISTS = (1, 0, 3, 2, 5, 4)
 ACTIVATIONS = ("seed", "li_todorov")
 
 
@@ -345,6 +347,13 @@ class MuscleArm(AbstractPlant):
     def start_state(self) -> Array:
         """At rest at `START_POSTURE` with zero activation (10,)."""
         return jnp.concatenate([jnp.asarray(START_POSTURE), jnp.zeros(8)])
+
+
+def effort(arm: MuscleArm, scale: float) -> Array:
+    """The control cost R = scale diag(PCSA) / mean(PCSA) of Todorov-Li-Pan eq. (60):
+    larger muscles cost more per unit of activation (they use more metabolic energy)."""
+    pcsa = arm.params.pcsa
+    return scale * jnp.diag(pcsa / jnp.mean(pcsa))
 
 
 def muscle_arm(activation: str = "seed", **params) -> MuscleArm:

@@ -207,3 +207,45 @@ def test_implicit_ilqg_finds_the_plant_optimum_on_a_non_redundant_arm():
     np.testing.assert_allclose(implicit.cost, plant.cost, rtol=gap)
     torques = jax.vmap(IMPLICIT.control)(implicit.u, implicit.x[:-1])
     np.testing.assert_allclose(torques, plant.u, rtol=0, atol=np.sqrt(gap) * np.abs(plant.u).max())
+
+
+def test_low_level_cost_derivatives_are_gauss_newton_through_u():
+    """`LowLevelCost.derivatives`: the gradient in (x, v) is exact (jax.grad of the
+    composed cost); the v-Hessian is exact where u is linear in v (eq. 37's explicit
+    law: u = (H B)^+_R G v, so d^2u/dv^2 = 0); the x- and xv-Hessians are the exact
+    ones less l_u d^2u, the term Gauss-Newton drops."""
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    from reachkit import plants
+    from reachkit.control.hierarchical import HierarchicalLowLevel, point_mass_dynamics
+    from reachkit.control.hierarchical.implicit import LowLevelCost
+    from reachkit.control.optimal import ReachingCost
+
+    arm = plants.planar_family(2)
+    low = HierarchicalLowLevel(
+        arm, arm.hand_state, point_mass_dynamics(2), 1e-2 * np.eye(2), implicit=True
+    )
+    cost = LowLevelCost(ReachingCost(arm, jnp.array([0.3, 0.8]), 1e-2 * jnp.eye(2),
+                                     window_weight=1.0, dt=1e-3), low)  # fmt: skip
+    x, v, k = jnp.array([0.3, 1.2, 0.4, -0.2]), jnp.array([0.5, -1.0]), jnp.asarray(3)
+    l_x, l_v, l_xx, l_xv, l_vv = cost.derivatives(x, v, k)
+    g_x, g_v = jax.grad(cost.running, argnums=(0, 1))(x, v, k)
+    h_vv = jax.hessian(cost.running, argnums=1)(x, v, k)
+    scale = max(float(jnp.abs(g_x).max()), float(jnp.abs(h_vv).max()), 1.0)
+    eps = 1e3 * np.finfo(float).eps * scale
+    np.testing.assert_allclose(l_x, g_x, rtol=0, atol=eps)
+    np.testing.assert_allclose(l_v, g_v, rtol=0, atol=eps)
+    np.testing.assert_allclose(l_vv, h_vv, rtol=0, atol=eps)
+    # the exact Hessians less the dropped term l_u . d^2u
+    u = low.control(v, x)
+    g_u = jax.grad(cost.cost.running, argnums=1)(x, u, k)
+    exact_xx = jax.hessian(cost.running, argnums=0)(x, v, k)
+    u_xx = jax.hessian(lambda x: low.control(v, x))(x)
+    exact_xv = jax.jacfwd(jax.grad(cost.running, argnums=0), argnums=1)(x, v, k)
+    u_xv = jax.jacfwd(jax.jacfwd(low.control, argnums=1), argnums=0)(v, x)  # (nu, nx, nv)
+    scale = max(scale, float(jnp.abs(exact_xx).max()))
+    eps = 1e3 * np.finfo(float).eps * scale
+    np.testing.assert_allclose(l_xx, exact_xx - jnp.einsum("i,ijk->jk", g_u, u_xx), atol=eps)
+    np.testing.assert_allclose(l_xv, exact_xv - jnp.einsum("i,ijk->jk", g_u, u_xv), atol=eps)

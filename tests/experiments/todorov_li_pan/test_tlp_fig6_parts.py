@@ -1,6 +1,6 @@
 """The parts of tlp-fig6 (Todorov-Li-Pan 5.2) that hold without running it: iLQG on the
 muscle arm meets the box-constrained optimality conditions, the y = p low level written
-on [p; p'] is the one on p, and the measures on closed-form inputs."""
+on [p; p'] is the one on p, and the two hierarchies' rows."""
 
 from __future__ import annotations
 
@@ -18,24 +18,15 @@ from reachkit.experiments.todorov_li_pan.tlp_fig6 import (
     PREDICTION,
     PREDICTION_SUBSTEPS,
     R_SCALE,
-    brake_fraction,
-    effort,
     low_level,
-    map_similarity,
     optimum,
     reach_cost,
     reaches,
     start_state,
 )
+from reachkit.plants.muscle import effort
 
 ARM = plants.get("muscle_arm")
-
-
-def test_effort_is_proportional_to_pcsa():
-    R = np.asarray(effort(ARM, 2e-4))
-    pcsa = np.asarray(ARM.params.pcsa)
-    np.testing.assert_allclose(np.diag(R), 2e-4 * pcsa / pcsa.mean(), rtol=1e-15)
-    np.testing.assert_array_equal(R - np.diag(np.diag(R)), 0.0)
 
 
 @pytest.mark.slow  # compiles iLQG on the muscle arm (over 10 s on the 2-core machine)
@@ -100,27 +91,3 @@ def test_the_two_hierarchies_command_different_rows():
     assert np.all(both > 0) and np.all(position[:2] > 0) and np.all(position[2:] == 0)
     with pytest.raises(ValueError, match="kind must be one of"):
         low_level(ARM, R, "y = v", x0)
-
-
-def test_map_similarity_is_the_per_muscle_correlation():
-    rng = np.random.default_rng(1)
-    maps = rng.uniform(size=(4, 50, 6))
-    other = maps + 0.3 * rng.normal(size=maps.shape)
-    expected = [np.corrcoef(maps[..., k].ravel(), other[..., k].ravel())[0, 1] for k in range(6)]
-    np.testing.assert_allclose(map_similarity(maps, other), expected, rtol=1e-12)
-    np.testing.assert_allclose(map_similarity(maps, 2 * maps + 1), 1.0, rtol=1e-12)
-    np.testing.assert_allclose(map_similarity(maps, -maps), -1.0, rtol=1e-12)
-    constant = maps.copy()
-    constant[..., 3] = 0.5
-    assert np.isnan(map_similarity(constant, maps)[3])
-
-
-def test_brake_fraction_finds_the_burst_then_the_brake():
-    """EF bursts at 0.1 s, its antagonist EX at 0.3 s: a brake; swapped times: none."""
-    t = np.arange(500) * DT
-    controls = np.zeros((2, 500, 6))
-    controls[:, :, 0] = np.exp(-(((t - 0.1) / 0.03) ** 2))  # EF
-    controls[:, :, 1] = 0.5 * np.exp(-(((t - 0.3) / 0.03) ** 2))  # EX
-    assert brake_fraction(controls) == 1.0
-    controls[1, :, 1] = 0.5 * np.exp(-(((t - 0.05) / 0.03) ** 2))  # EX before EF
-    assert brake_fraction(controls) == 0.5

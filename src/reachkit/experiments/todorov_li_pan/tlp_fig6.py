@@ -57,6 +57,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from ... import plants
+from ...analysis.muscle_activity import brake_fraction, map_similarity
 from ...control.hierarchical import HierarchicalLowLevel, LinearHighLevelDynamics
 from ...control.hierarchical.implicit import (
     AugmentedPlant,
@@ -66,7 +67,7 @@ from ...control.hierarchical.implicit import (
 )
 from ...control.optimal import ILQGOptions, ilqg_batch
 from ...control.optimal.ilqg import CONVERGED, STATUS_NAMES, ILQGController, ReachingCost, rollout
-from ...plants.muscle import MUSCLES, START_POSTURE, MuscleArm
+from ...plants.muscle import MUSCLES, START_POSTURE, MuscleArm, effort
 from ...sim import simulate
 from ...task import Task
 from ...tasks import CentreOut
@@ -101,8 +102,6 @@ CONTROLLERS = ("optimal", "y = [p; p']", "y = p")
 HIERARCHIES = CONTROLLERS[1:]
 #: The movement phase of the variability measures [s] (before the cost window).
 MOVEMENT = T_ON
-#: Antagonist of each muscle (flexor <-> extensor of the same group).
-ANTAGONISTS = (1, 0, 3, 2, 5, 4)
 #: An agonist's burst: its activation peaks in the first BURST seconds.
 BURST = 0.2
 OPTIMAL_OPTIONS = ILQGOptions(max_iterations=200, tolerance=1e-6)
@@ -125,12 +124,6 @@ SEED_OPTIMAL_NOISE = (
     "the optimal controller allows more variability during the movement but reaches the "
     "target more accurately (than y=[p;p']). (section 5.2, Fig. 6b)"
 )
-
-
-def effort(arm: MuscleArm, scale: float) -> jax.Array:
-    """R = scale diag(PCSA) / mean(PCSA): larger muscles cost more per activation."""
-    pcsa = arm.params.pcsa
-    return scale * jnp.diag(pcsa / jnp.mean(pcsa))
 
 
 def reaches(arm: MuscleArm, directions: int = DIRECTIONS) -> CentreOut:
@@ -243,27 +236,6 @@ def simulated(arm, controllers, x0, targets, trials: int, key) -> dict[str, np.n
         "noisy_states": np.asarray(noisy.states).reshape(shape + noisy.states.shape[1:]),
         "noisy_controls": np.asarray(noisy.controls).reshape(shape + noisy.controls.shape[1:]),
     }
-
-
-def map_similarity(maps, reference) -> np.ndarray:
-    """Pearson correlation per muscle of two activation maps (B, N, 6) over directions
-    and time; NaN for a muscle constant in either map."""
-    a = maps.reshape(-1, maps.shape[-1]) - maps.reshape(-1, maps.shape[-1]).mean(0)
-    b = reference.reshape(-1, maps.shape[-1]) - reference.reshape(-1, maps.shape[-1]).mean(0)
-    norm = np.sqrt((a**2).sum(0) * (b**2).sum(0))
-    return np.divide((a * b).sum(0), norm, out=np.full(a.shape[1], np.nan), where=norm > 0)
-
-
-def brake_fraction(controls) -> float:
-    """The share of reaches (B, N, 6) whose agonist (the muscle most active in the first
-    BURST s) peaks before its antagonist: a burst, then a brake."""
-    early = controls[:, : int(round(BURST / DT))]
-    agonist = early.max(axis=1).argmax(axis=1)
-    peaks = controls.argmax(axis=1)  # (B, 6) the step of each muscle's peak
-    reach = np.arange(controls.shape[0])
-    antagonist = np.asarray(ANTAGONISTS)[agonist]
-    braking = peaks[reach, antagonist] > peaks[reach, agonist]
-    return float(braking.mean())
 
 
 @dataclass(frozen=True)
@@ -400,7 +372,7 @@ class TLPFig6(Experiment):
                 "final spread": spread[:, -1].mean(),
                 "noise deviation": np.linalg.norm(noisy - hand[:, None], axis=-1).mean(),
                 "similarity": np.nanmean(similarity),
-                "brake": brake_fraction(result[f"{i}_controls"]),
+                "brake": brake_fraction(result[f"{i}_controls"], DT, BURST),
             }
             for name, value in values.items():
                 rows.setdefault(name, []).append(float(value))
@@ -572,10 +544,7 @@ class TLPFig6(Experiment):
                         axis.plot(path[:, 0], path[:, 1], color=f"C{b}", lw=0.8)
                 axis.plot(targets[:, 0], targets[:, 1], "ko", mfc="none")
                 axis.set(title=f"{kind}, {('deterministic', 'noise 100 %')[row]}", aspect="equal")
-        for axis in axes[-1]:
-            axis.set_xlabel("x [m]")
-        for axis in axes[:, 0]:
-            axis.set_ylabel("y [m]")
+        _label_edges(axes, "x [m]", "y [m]")
         paths = [folder / "fig6b.png"]
         figure.savefig(paths[-1], dpi=90)
 
@@ -600,13 +569,18 @@ class TLPFig6(Experiment):
                     interpolation="nearest",
                 )
                 axis.set_title(f"{name}, {kind}", fontsize="small")
-        for axis in axes[-1]:
-            axis.set_xlabel("direction [deg]")
-        for axis in axes[:, 0]:
-            axis.set_ylabel("time [s]")
+        _label_edges(axes, "direction [deg]", "time [s]")
         paths.append(folder / "fig6c.png")
         figure.savefig(paths[-1], dpi=90)
         return paths
+
+
+def _label_edges(axes, xlabel: str, ylabel: str) -> None:
+    """x labels on the bottom row of a grid of axes, y labels on its left column."""
+    for axis in axes[-1]:
+        axis.set_xlabel(xlabel)
+    for axis in axes[:, 0]:
+        axis.set_ylabel(ylabel)
 
 
 def _hand_positions(states: np.ndarray) -> np.ndarray:
